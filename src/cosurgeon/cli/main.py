@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 
-from cosurgeon.errors import CosurgeonError
+from cosurgeon.errors import ConfigError, CosurgeonError
 
 TARGETS = click.Choice(["close", "far"])
 OBSTACLES = click.Choice(["none", "visual", "physical"])
@@ -439,6 +439,158 @@ def study_export(db_path: Path, csv_path: Path, phase: str) -> None:
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     frame.to_csv(csv_path, index=False)
     click.echo(f"wrote {len(frame)} trials to {csv_path}")
+
+
+class _TlxRating(click.ParamType):
+    """A NASA-TLX rating typed at the prompt: 0..100 in steps of 5; anything else is refused and asked again."""
+
+    name = "rating"
+
+    def __init__(self, scale: str) -> None:
+        self.scale = scale
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> float:
+        from cosurgeon.study.questionnaire import check_rating
+
+        if isinstance(value, str):
+            try:
+                number: Any = float(value.strip())
+            except ValueError:
+                self.fail(f"{value!r} is not a number; type 0..100 in steps of 5 (0, 5, 10, ..., 100)", param, ctx)
+        else:
+            number = value
+        try:
+            return check_rating(self.scale, number)
+        except ConfigError as exc:
+            self.fail(str(exc), param, ctx)
+
+
+def _block_label(block: dict[str, Any]) -> str:
+    phase, mode = block.get("phase", "?"), block.get("mode", "?")
+    return f"{phase} {mode}, {block.get('target', '?')}/{block.get('obstacle', '?')}"
+
+
+@study.command("tlx")
+@click.option("--db", "db_path", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Study database.")
+@click.option("--participant", type=int, required=True, help="The person's participant id (kind 'person').")
+@click.option("--block", type=int, required=True, help="Index of the block just finished, in their block order.")
+@click.option(
+    "--weighted/--raw-only",
+    default=True,
+    show_default=True,
+    help="Ask the 15 pairwise comparisons for the weighted score, or only the six ratings (Raw TLX).",
+)
+@click.option("--seed", type=int, default=None, help="Seed of the pair order [default: from participant and block].")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (the prompts go to stderr).")
+def study_tlx(db_path: Path, participant: int, block: int, weighted: bool, seed: int | None, as_json: bool) -> None:
+    """A person fills in the NASA-TLX after a block; the answers and scores are stored in the database."""
+    from cosurgeon.study.questionnaire import (
+        TLX_ANCHORS,
+        TLX_QUESTIONS,
+        TLX_SCALES,
+        default_pair_seed,
+        pair_order,
+        score_tlx,
+    )
+    from cosurgeon.study.storage import StudyDB
+
+    with StudyDB.open(db_path, create=False) as db:
+        spec = db.questionnaire_block(participant, block)  # refuses before any question is asked
+        err = as_json
+        click.echo(
+            f"NASA-TLX, participant {participant}, block {block} ({_block_label(spec)}). Rate each scale from 0 to 100 "
+            "in steps of 5.",
+            err=err,
+        )
+        ratings: dict[str, float] = {}
+        for scale in TLX_SCALES:
+            lo, hi = TLX_ANCHORS[scale]
+            question = f"{TLX_QUESTIONS[scale]} (0 = {lo}, 100 = {hi})"
+            ratings[scale] = click.prompt(question, type=_TlxRating(scale), err=err)
+        choices: dict[tuple[str, str], str] | None = None
+        if weighted:
+            order = pair_order(default_pair_seed(participant, block) if seed is None else seed)
+            choices = {}
+            for i, (a, b) in enumerate(order, 1):
+                picked = click.prompt(
+                    f"[{i}/{len(order)}] Which contributed more to your workload? 1) {a} 2) {b}",
+                    type=click.Choice(["1", "2"]),
+                    show_choices=False,
+                    err=err,
+                )
+                choices[(a, b)] = a if picked == "1" else b
+        answers = score_tlx(ratings, choices)
+        db.add_questionnaire(participant, block, answers["instrument"], answers)
+    if as_json:
+        _emit_json({"participant": participant, "block": block, "mode": spec.get("mode"), **answers})
+        return
+    weighted_text = f", weighted {answers['weighted']:.1f}" if answers["weighted"] is not None else ""
+    click.echo(
+        f"NASA-TLX stored for participant {participant}, block {block}: raw {answers['raw']:.1f}{weighted_text} "
+        f"(in {db_path})"
+    )
+
+
+@study.command("questionnaires")
+@click.option("--db", "db_path", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Study database.")
+@click.option(
+    "--csv",
+    "csv_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also write a CSV, one row per questionnaire (ratings and weights in columns).",
+)
+def study_questionnaires(db_path: Path, csv_path: Path | None) -> None:
+    """List the stored questionnaires: participant, block, its mode, raw and weighted TLX and every rating."""
+    import csv
+
+    from cosurgeon.study.questionnaire import TLX_SCALES
+    from cosurgeon.study.storage import StudyDB
+
+    with StudyDB.open(db_path, create=False) as db:
+        stored = db.questionnaires()
+        orders = {p["participant"]: p["block_order"] for p in db.participants()}
+    rows: list[dict[str, Any]] = []
+    for q in stored:
+        order = orders.get(q["participant"], [])
+        mode = order[q["block"]].get("mode") if 0 <= q["block"] < len(order) else None
+        ans = q["answers"]
+        ratings = ans.get("ratings") or {}
+        weights = ans.get("weights") or {}
+        row: dict[str, Any] = {
+            "participant": q["participant"],
+            "block": q["block"],
+            "mode": mode,
+            "instrument": q["instrument"],
+            "raw": ans.get("raw"),
+            "weighted": ans.get("weighted"),
+        }
+        row.update({s: ratings.get(s) for s in TLX_SCALES})
+        row.update({f"weight_{s}": weights.get(s) for s in TLX_SCALES})
+        row["created_utc"] = q["created_utc"]
+        rows.append(row)
+    if csv_path is not None:
+        csv_path.parent.mkdir(parents=True, exist_ok=True)
+        columns = ["participant", "block", "mode", "instrument", "raw", "weighted", *TLX_SCALES]
+        columns += [f"weight_{s}" for s in TLX_SCALES] + ["created_utc"]
+        with csv_path.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=columns)
+            writer.writeheader()
+            writer.writerows(rows)
+    if not rows:
+        click.echo(f"no questionnaires in {db_path}" + (f"; wrote an empty {csv_path}" if csv_path else ""))
+        return
+
+    def fmt(v: Any) -> str:
+        return "-" if v is None else f"{v:.1f}" if isinstance(v, float) else str(v)
+
+    header = ["participant", "block", "mode", "instrument", "raw", "weighted", *TLX_SCALES]
+    widths = [max(len(h), 6) for h in header]
+    click.echo("  ".join(h.rjust(w) for h, w in zip(header, widths, strict=True)))
+    for row in rows:
+        click.echo("  ".join(fmt(row[h]).rjust(w) for h, w in zip(header, widths, strict=True)))
+    if csv_path is not None:
+        click.echo(f"wrote {len(rows)} questionnaires to {csv_path}")
 
 
 @app.command()

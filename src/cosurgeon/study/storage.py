@@ -12,7 +12,8 @@ Schema version 1:
   failures and the time per k_alpha level are JSON. ``log_path`` points to the Parquet file, relative to the
   database.
 - ``events(participant, trial_index, time, kind, detail)``: every event of every stored trial.
-- ``questionnaires(participant, block, instrument, answers, created_utc)``: real answers only, entered by people.
+- ``questionnaires(participant, block, instrument, answers, created_utc)``: real answers only, entered by people;
+  ``answers`` is JSON. :meth:`StudyDB.add_questionnaire` refuses simulated and unknown participants.
 
 Each trial is committed in one transaction, after its Parquet log has been written under a temporary name and moved
 into place. A crash, whether Ctrl-C, an exception or ``kill -9``, therefore loses at most the trial in progress. That
@@ -27,7 +28,7 @@ import sqlite3
 from pathlib import Path
 from typing import Any
 
-from cosurgeon.errors import CosurgeonError
+from cosurgeon.errors import ConfigError, CosurgeonError
 
 __all__ = ["SCHEMA_VERSION", "StudyDB", "StudyDBError"]
 
@@ -222,3 +223,71 @@ class StudyDB:
                     for e in events
                 ],
             )
+
+    # -------------------------------------------------------- questionnaires
+    def questionnaire_block(self, participant: int, block: int) -> dict[str, Any]:
+        """The stored block ``block`` of a person, checked to be one that may get a questionnaire.
+
+        Refuses (:class:`ConfigError`) an unknown participant, a simulated one (subjective data are only entered by
+        people) and a block index outside the participant's stored block order.
+        """
+        row = self.conn.execute(
+            "SELECT kind, block_order FROM participants WHERE participant = ?", (participant,)
+        ).fetchone()
+        if row is None:
+            known = [r[0] for r in self.conn.execute("SELECT participant FROM participants ORDER BY participant")]
+            listed = ", ".join(map(str, known[:20])) + (", ..." if len(known) > 20 else "") if known else "none"
+            raise ConfigError(
+                f"no participant {participant} in {self.path} (participants: {listed}); check the participant id"
+            )
+        kind, order = row[0], json.loads(row[1])
+        if kind == "simulated":
+            raise ConfigError(
+                f"participant {participant} is simulated; questionnaires hold subjective data, which are only entered "
+                "by people, never generated"
+            )
+        if kind != "person":
+            raise ConfigError(
+                f"participant {participant} has kind {kind!r}; questionnaires are only stored for kind 'person'"
+            )
+        if isinstance(block, bool) or not isinstance(block, int) or not 0 <= block < len(order):
+            raise ConfigError(
+                f"participant {participant} has no block {block!r}; their stored block order has blocks "
+                f"0..{len(order) - 1}"
+            )
+        return dict(order[block])
+
+    def add_questionnaire(self, participant: int, block: int, instrument: str, answers: dict[str, Any]) -> None:
+        """Store one questionnaire a person filled in after ``block``, in one transaction.
+
+        ``answers`` is stored as JSON (NaN and inf refused). The checks of :meth:`questionnaire_block` apply: unknown
+        and simulated participants and unknown blocks are refused.
+        """
+        self.questionnaire_block(participant, block)
+        if not isinstance(instrument, str) or not instrument.strip():
+            raise ConfigError(f"questionnaire instrument must be a non-empty name, got {instrument!r}")
+        if not isinstance(answers, dict):
+            raise ConfigError(f"questionnaire answers must be a dict, got {type(answers).__name__}")
+        try:
+            encoded = json.dumps(answers, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(
+                f"questionnaire answers are not storable as JSON ({exc}); pass plain numbers and text"
+            ) from None
+        with self.conn:
+            self.conn.execute(
+                "INSERT INTO questionnaires VALUES (?, ?, ?, ?, ?)", (participant, block, instrument, encoded, _now())
+            )
+
+    def questionnaires(self, participant: int | None = None) -> list[dict[str, Any]]:
+        """Stored questionnaires (all, or one participant's), by participant, block, then entry; answers decoded."""
+        q = "SELECT participant, block, instrument, answers, created_utc FROM questionnaires"
+        args: tuple[Any, ...] = ()
+        if participant is not None:
+            q += " WHERE participant = ?"
+            args = (participant,)
+        rows = self.conn.execute(q + " ORDER BY participant, block, rowid", args).fetchall()
+        return [
+            {"participant": p, "block": b, "instrument": i, "answers": json.loads(a), "created_utc": c}
+            for p, b, i, a, c in rows
+        ]
