@@ -139,3 +139,53 @@ def test_kill_9_loses_nothing_and_duplicates_nothing(tmp_path: Path) -> None:
     with StudyDB.open(db) as s:
         idx = [t["trial_index"] for t in s.trials()]
     assert idx == list(range(13))
+
+
+def test_parallel_workers_store_the_same_trials_as_one_process(tmp_path: Path) -> None:
+    from functools import partial
+
+    from cosurgeon.agents.registry import shared_control_agent
+
+    p = get_protocol("dvrk")
+    make = partial(shared_control_agent, "expert")
+    one = run_study(tmp_path / "one.db", p, 2, seed=5, make_agent=make, config=CFG, workers=1)
+    two = run_study(tmp_path / "two.db", p, 2, seed=5, make_agent=make, config=CFG, workers=2)
+    assert one["complete"] and two["complete"] and one["trials_completed"] == two["trials_completed"] == 26
+    keys = ("participant", "trial_index", "mode", "target", "obstacle", "seed", "success", "completion_time")
+    with StudyDB.open(tmp_path / "one.db") as a, StudyDB.open(tmp_path / "two.db") as b:
+        assert [tuple(t[k] for k in keys) for t in a.trials()] == [tuple(t[k] for k in keys) for t in b.trials()]
+
+
+def test_a_person_goes_through_the_same_runner(tmp_path: Path) -> None:
+    from cosurgeon.control.shared import run_trial
+    from cosurgeon.operators.simulated import SimulatedSurgeon
+    from cosurgeon.study.runner import run_person
+
+    # A simulated surgeon stands in for the person's device here; the runner treats it as any operator.
+    seen: list[tuple[int, str]] = []
+    blocks_done: list[int] = []
+    db = tmp_path / "person.db"
+    status = run_person(
+        db,
+        get_protocol("dvrk"),
+        participant=7,
+        seed=1,
+        make_operator=SimulatedSurgeon,
+        make_agent=agent,
+        config=CFG,
+        run_one=run_trial,
+        device="keyboard",
+        before_trial=lambda i, spec: seen.append((i, spec.mode)),
+        after_block=lambda p, b, block: blocks_done.append(b),
+    )
+    assert status["complete"] and status["participants"] == 1 and status["trials_completed"] == 13
+    assert [i for i, _ in seen] == list(range(13)) and blocks_done == list(range(13))
+    assert seen[0][1] == "fc"  # the training trial comes first
+    with StudyDB.open(db) as s:
+        (person,) = s.participants()
+        assert person["participant"] == 7 and person["kind"] == "person" and person["params"] == {"device": "keyboard"}
+        s.add_questionnaire(7, 3, "nasa-tlx", {"raw": 40.0})  # a person may get a questionnaire
+        assert len(s.questionnaires(7)) == 1
+    # A simulated study cannot reuse a person's database under another design.
+    with pytest.raises(StudyDBError):
+        run_study(db, get_protocol("simulation"), 1, seed=1, make_agent=agent, config=CFG)

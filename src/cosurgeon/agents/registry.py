@@ -11,7 +11,7 @@ from typing import Any
 from cosurgeon.agents.policy import Policy
 from cosurgeon.errors import CosurgeonError
 
-__all__ = ["PRETRAINED_DIR", "SHIPPED", "load_policy", "resolve_agent"]
+__all__ = ["PRETRAINED_DIR", "SHIPPED", "load_policy", "resolve_agent", "shared_control_agent"]
 
 #: Names of the agents shipped inside the package (``cosurgeon/agents/pretrained/NAME``).
 SHIPPED: tuple[str, ...] = ("maxent-irl", "gail", "random-gail", "tgail")
@@ -81,3 +81,24 @@ def load_policy(path_or_name: str | Path) -> Policy:
     if loader is None:
         raise CosurgeonError(f"{meta_file}: unknown algorithm {algo!r}; known: {', '.join(_LOADERS)}")
     return loader(p)
+
+
+def shared_control_agent(spec: str, config: Any) -> Policy:
+    """A fresh agent for shared-control trials with ``config`` (a ``SharedControlConfig``).
+
+    ``"expert"`` is the obstacle-unaware scripted expert with its step sizes matched to the shared-control period: it
+    stands in for an agent trained without obstacles. Anything else goes to :func:`load_policy` (a checkpoint
+    directory or a shipped agent's name). Module-level, so ``functools.partial(shared_control_agent, spec)`` can be
+    sent to worker processes.
+    """
+    if spec == "expert":
+        import math
+
+        from cosurgeon.experts.scripted import ScriptedExpert
+
+        return ScriptedExpert(
+            obstacle="none",
+            max_step=config.max_speed * config.control_dt,
+            max_yaw_step=math.pi / 2 * config.control_dt,
+        )
+    return load_policy(spec)

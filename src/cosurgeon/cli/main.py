@@ -100,17 +100,9 @@ def bench_env_cmd(as_json: bool, quick: bool, episodes: int, rounds: int, seed: 
 
 def _make_agent(spec: str, cfg: Any) -> Any:
     """A Policy matched to the shared-control period: 'expert' or a checkpoint / shipped name."""
-    import math as _math
+    from cosurgeon.agents.registry import shared_control_agent
 
-    from cosurgeon.agents import load_policy
-    from cosurgeon.experts.scripted import ScriptedExpert
-
-    if spec == "expert":
-        # The obstacle-unaware scripted expert stands in for an agent trained without obstacles.
-        return ScriptedExpert(
-            obstacle="none", max_step=cfg.max_speed * cfg.control_dt, max_yaw_step=_math.pi / 2 * cfg.control_dt
-        )
-    return load_policy(spec)
+    return shared_control_agent(spec, cfg)
 
 
 def _make_operator(spec: str, seed: int) -> Any:
@@ -294,18 +286,8 @@ def teleop(
     from cosurgeon.control.shared import SharedControlConfig
     from cosurgeon.control.teleop import read_key_script
     from cosurgeon.control.teleop import teleop as run_teleop
-    from cosurgeon.operators.gamepad import GamepadOperator
-    from cosurgeon.operators.haptic import HapticOperator
-    from cosurgeon.operators.keyboard import KeyboardOperator
-    from cosurgeon.operators.spacemouse import SpaceMouseOperator
 
-    devices: dict[str, Any] = {
-        "keyboard": KeyboardOperator,
-        "gamepad": GamepadOperator,
-        "spacemouse": SpaceMouseOperator,
-        "haptic": HapticOperator,
-    }
-    op: Any = devices[device]()
+    op: Any = _device_operator(device)
     keys = read_key_script(keys_path) if keys_path is not None else []
     if record_input is not None:
         from cosurgeon.operators.replay import InputRecorder, RecordingOperator
@@ -330,15 +312,42 @@ def study() -> None:
     """User studies: protocols, crash-safe storage, resume."""
 
 
+_DEVICES = ("keyboard", "gamepad", "spacemouse", "haptic")
+
+
+def _device_operator(device: str) -> Any:
+    from cosurgeon.operators.gamepad import GamepadOperator
+    from cosurgeon.operators.haptic import HapticOperator
+    from cosurgeon.operators.keyboard import KeyboardOperator
+    from cosurgeon.operators.spacemouse import SpaceMouseOperator
+
+    devices: dict[str, Any] = {
+        "keyboard": KeyboardOperator,
+        "gamepad": GamepadOperator,
+        "spacemouse": SpaceMouseOperator,
+        "haptic": HapticOperator,
+    }
+    return devices[device]()
+
+
 @study.command("run")
 @click.option("--protocol", type=click.Choice(["simulation", "dvrk"]), required=True, help="Study design.")
-@click.option("--participants", type=click.IntRange(min=1), default=8, show_default=True)
+@click.option(
+    "--participants", type=click.IntRange(min=1), default=8, show_default=True, help="Simulated participants."
+)
 @click.option(
     "--operator",
-    type=click.Choice(["simulated"]),
+    type=click.Choice(["simulated", *_DEVICES]),
     default="simulated",
     show_default=True,
-    help="Participants: simulated surgeons drawn from the documented population.",
+    help="simulated: surgeons drawn from the documented population; a device: one person at that device, in the "
+    "MuJoCo viewer (needs a display).",
+)
+@click.option(
+    "--participant",
+    type=click.IntRange(min=0),
+    default=None,
+    help="The person's participant id (with a device --operator).",
 )
 @click.option(
     "--db",
@@ -356,36 +365,111 @@ def study() -> None:
     default=None,
     help="Stop after this many new trials (the rest resumes on the next run).",
 )
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=2,
+    show_default=True,
+    help="Processes running simulated participants in parallel (results do not depend on it).",
+)
+@click.option(
+    "--tlx/--no-tlx",
+    default=True,
+    show_default=True,
+    help="A person fills in the NASA-TLX (weighted) after each test block.",
+)
 def study_run(
     protocol: str,
     participants: int,
     operator: str,
+    participant: int | None,
     db_path: Path,
     seed: int,
     agent: str,
     time_limit: float,
     max_trials: int | None,
+    workers: int,
+    tlx: bool,
 ) -> None:
-    """Run or resume a study with simulated participants; every trial is committed as it ends."""
+    """Run or resume a study; every trial is committed as it ends."""
+    import functools
+
+    from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.control.shared import SharedControlConfig
     from cosurgeon.study.protocol import get_protocol
     from cosurgeon.study.runner import run_study
 
     cfg = SharedControlConfig(time_limit=time_limit)
-    status = run_study(
-        db_path,
-        get_protocol(protocol),
-        participants,
-        seed,
-        lambda c: _make_agent(agent, c),
-        cfg,
-        agent_name=agent,
-        max_trials=max_trials,
-        progress=True,
-    )
+    make_agent = functools.partial(shared_control_agent, agent)
+    make_agent(cfg)  # a missing or corrupt agent fails here, before any trial
+    if operator == "simulated":
+        if participant is not None:
+            raise click.UsageError("--participant is for a person at a device; simulated studies use --participants")
+        status = run_study(
+            db_path,
+            get_protocol(protocol),
+            participants,
+            seed,
+            make_agent,
+            cfg,
+            agent_name=agent,
+            max_trials=max_trials,
+            progress=True,
+            workers=workers,
+        )
+    else:
+        if participant is None:
+            raise click.UsageError(f"--operator {operator} runs one person: pass their id with --participant N")
+        status = _run_person_cli(db_path, protocol, participant, seed, operator, make_agent, cfg, agent, tlx)
     click.echo(
         f"{status['trials_completed']}/{status['trials_expected']} trials of {status['participants']} "
         f"participants in {db_path}" + (" (complete)" if status["complete"] else " (resume to continue)")
+    )
+
+
+def _run_person_cli(
+    db_path: Path,
+    protocol: str,
+    participant: int,
+    seed: int,
+    device: str,
+    make_agent: Any,
+    cfg: Any,
+    agent: str,
+    tlx: bool,
+) -> dict[str, Any]:
+    """One person through the study runner: a prompt before each trial, the viewer, the NASA-TLX after blocks."""
+    from cosurgeon.control.teleop import teleop as run_teleop
+    from cosurgeon.study.protocol import get_protocol
+    from cosurgeon.study.runner import run_person
+    from cosurgeon.study.storage import StudyDB
+
+    if not os.environ.get("DISPLAY"):
+        raise CosurgeonError("a person's study needs a display for the viewer: run it on a desktop, or under Xvfb")
+
+    def before(index: int, spec: Any) -> None:
+        where = f"{spec.target} peg" + (f", {spec.obstacle} obstacle" if spec.obstacle != "none" else "")
+        click.echo(f"trial {index + 1} ({spec.phase}): mode {spec.mode.upper()}, {where}")
+        click.prompt("press Enter when ready", default="", show_default=False, prompt_suffix=" ")
+
+    def after(p: int, block_i: int, block: Any) -> None:
+        if tlx and block.phase == "test":
+            with StudyDB.open(db_path, create=False) as db:
+                _tlx_form(db, p, block_i, True, None, err=False)
+
+    return run_person(
+        db_path,
+        get_protocol(protocol),
+        participant,
+        seed,
+        lambda: _device_operator(device),
+        make_agent,
+        cfg,
+        run_teleop,
+        device,
+        agent_name=agent,
+        before_trial=before,
+        after_block=after,
     )
 
 
@@ -470,6 +554,45 @@ def _block_label(block: dict[str, Any]) -> str:
     return f"{phase} {mode}, {block.get('target', '?')}/{block.get('obstacle', '?')}"
 
 
+def _tlx_form(db: Any, participant: int, block: int, weighted: bool, seed: int | None, err: bool) -> dict[str, Any]:
+    """Ask a person the NASA-TLX for one finished block at the terminal, store and return the scored answers."""
+    from cosurgeon.study.questionnaire import (
+        TLX_ANCHORS,
+        TLX_QUESTIONS,
+        TLX_SCALES,
+        default_pair_seed,
+        pair_order,
+        score_tlx,
+    )
+
+    spec = db.questionnaire_block(participant, block)  # refuses before any question is asked
+    click.echo(
+        f"NASA-TLX, participant {participant}, block {block} ({_block_label(spec)}). Rate each scale from 0 to 100 "
+        "in steps of 5.",
+        err=err,
+    )
+    ratings: dict[str, float] = {}
+    for scale in TLX_SCALES:
+        lo, hi = TLX_ANCHORS[scale]
+        question = f"{TLX_QUESTIONS[scale]} (0 = {lo}, 100 = {hi})"
+        ratings[scale] = click.prompt(question, type=_TlxRating(scale), err=err)
+    choices: dict[tuple[str, str], str] | None = None
+    if weighted:
+        order = pair_order(default_pair_seed(participant, block) if seed is None else seed)
+        choices = {}
+        for i, (a, b) in enumerate(order, 1):
+            picked = click.prompt(
+                f"[{i}/{len(order)}] Which contributed more to your workload? 1) {a} 2) {b}",
+                type=click.Choice(["1", "2"]),
+                show_choices=False,
+                err=err,
+            )
+            choices[(a, b)] = a if picked == "1" else b
+    answers = score_tlx(ratings, choices)
+    db.add_questionnaire(participant, block, answers["instrument"], answers)
+    return answers
+
+
 @study.command("tlx")
 @click.option("--db", "db_path", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Study database.")
 @click.option("--participant", type=int, required=True, help="The person's participant id (kind 'person').")
@@ -484,43 +607,11 @@ def _block_label(block: dict[str, Any]) -> str:
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object (the prompts go to stderr).")
 def study_tlx(db_path: Path, participant: int, block: int, weighted: bool, seed: int | None, as_json: bool) -> None:
     """A person fills in the NASA-TLX after a block; the answers and scores are stored in the database."""
-    from cosurgeon.study.questionnaire import (
-        TLX_ANCHORS,
-        TLX_QUESTIONS,
-        TLX_SCALES,
-        default_pair_seed,
-        pair_order,
-        score_tlx,
-    )
     from cosurgeon.study.storage import StudyDB
 
     with StudyDB.open(db_path, create=False) as db:
         spec = db.questionnaire_block(participant, block)  # refuses before any question is asked
-        err = as_json
-        click.echo(
-            f"NASA-TLX, participant {participant}, block {block} ({_block_label(spec)}). Rate each scale from 0 to 100 "
-            "in steps of 5.",
-            err=err,
-        )
-        ratings: dict[str, float] = {}
-        for scale in TLX_SCALES:
-            lo, hi = TLX_ANCHORS[scale]
-            question = f"{TLX_QUESTIONS[scale]} (0 = {lo}, 100 = {hi})"
-            ratings[scale] = click.prompt(question, type=_TlxRating(scale), err=err)
-        choices: dict[tuple[str, str], str] | None = None
-        if weighted:
-            order = pair_order(default_pair_seed(participant, block) if seed is None else seed)
-            choices = {}
-            for i, (a, b) in enumerate(order, 1):
-                picked = click.prompt(
-                    f"[{i}/{len(order)}] Which contributed more to your workload? 1) {a} 2) {b}",
-                    type=click.Choice(["1", "2"]),
-                    show_choices=False,
-                    err=err,
-                )
-                choices[(a, b)] = a if picked == "1" else b
-        answers = score_tlx(ratings, choices)
-        db.add_questionnaire(participant, block, answers["instrument"], answers)
+        answers = _tlx_form(db, participant, block, weighted, seed, err=as_json)
     if as_json:
         _emit_json({"participant": participant, "block": block, "mode": spec.get("mode"), **answers})
         return

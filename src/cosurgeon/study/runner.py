@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import sqlite3
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -19,10 +21,11 @@ from typing import Any
 import numpy as np
 
 from cosurgeon.control.shared import k_alpha_level_times
+from cosurgeon.errors import ConfigError
 from cosurgeon.study.protocol import Block, Protocol, TrialSpec
 from cosurgeon.study.storage import StudyDB
 
-__all__ = ["next_slot", "run_study", "study_status", "trial_seed"]
+__all__ = ["next_slot", "run_person", "run_study", "study_status", "trial_seed"]
 
 
 def trial_seed(study_seed: int, participant: int, trial_index: int) -> int:
@@ -98,6 +101,97 @@ def _write_log(path: Path, result: Any) -> None:
     tmp.replace(path)
 
 
+def _person_seed(study_seed: int, participant: int) -> int:
+    """The randomisation seed of a person's block order."""
+    return int(np.random.SeedSequence([study_seed, 7_919, participant]).generate_state(1)[0])
+
+
+def _simulated_seeds(study_seed: int, participants: int) -> list[int]:
+    return [int(x) for x in np.random.SeedSequence(study_seed).generate_state(participants)]
+
+
+def _run_participant(
+    db: StudyDB,
+    participant: int,
+    blocks: list[Block],
+    study_seed: int,
+    make_operator: Callable[[], Any],
+    make_agent: Callable[[Any], Any],
+    config: Any,
+    run_one: Callable[..., Any],
+    budget: list[int] | None = None,
+    on_trial: Callable[[], None] | None = None,
+    before_trial: Callable[[int, TrialSpec], None] | None = None,
+    after_block: Callable[[int, int, Block], None] | None = None,
+    parent_pid: int | None = None,
+) -> bool:
+    """Run one participant's unfinished trials; False when stopped early (budget spent or orphaned).
+
+    ``budget`` is a one-element list of trials still allowed (shared across participants); ``parent_pid`` makes a
+    worker process stop when the process that started it has gone (after ``kill -9``), so that it cannot race a
+    resumed run.
+    """
+    db_dir = db.path.parent
+    while True:
+        done = db.trials(participant)
+        slot = next_slot(blocks, done)
+        if slot is None:
+            return True
+        if budget is not None and budget[0] <= 0:
+            return False
+        if parent_pid is not None and os.getppid() != parent_pid:
+            return False
+        block_i, spec = slot
+        index = len(done)
+        tseed = trial_seed(study_seed, participant, index)
+        if before_trial is not None:
+            before_trial(index, spec)
+        agent = None if spec.mode == "fc" else make_agent(config)
+        result = run_one(make_operator(), agent, spec.mode, spec.target, spec.obstacle, seed=tseed, config=config)
+        log_rel = f"{db.path.stem}_logs/p{participant:03d}_t{index:03d}.parquet"
+        _write_log(db_dir / log_rel, result)
+        try:
+            db.commit_trial(_row(participant, index, spec, tseed, result, log_rel, config.control_dt), result.events)
+        except sqlite3.IntegrityError:
+            continue  # another process stored this very trial (same seed, same result) first: carry on after it
+        if budget is not None:
+            budget[0] -= 1
+        if on_trial is not None:
+            on_trial()
+        if after_block is not None and next_slot(blocks, db.trials(participant)) != slot:
+            after_block(participant, block_i, blocks[block_i])
+
+
+def _participant_job(
+    db_path: Path,
+    participant: int,
+    blocks: list[Block],
+    study_seed: int,
+    surgeon: Any,
+    make_agent: Callable[[Any], Any],
+    config: Any,
+    parent_pid: int,
+) -> int:
+    """Worker-process entry: one simulated participant. Returns the trials it stored."""
+    from cosurgeon.control.shared import run_trial
+    from cosurgeon.operators.simulated import SimulatedSurgeon
+
+    with StudyDB.open(db_path) as db:
+        before = len(db.trials(participant))
+        _run_participant(
+            db,
+            participant,
+            blocks,
+            study_seed,
+            lambda: SimulatedSurgeon(surgeon),
+            make_agent,
+            config,
+            run_trial,
+            parent_pid=parent_pid,
+        )
+        return len(db.trials(participant)) - before
+
+
 def run_study(
     db_path: Path,
     protocol: Protocol,
@@ -108,6 +202,7 @@ def run_study(
     agent_name: str = "expert",
     max_trials: int | None = None,
     progress: bool = False,
+    workers: int = 1,
 ) -> dict[str, Any]:
     """Run (or resume) a study with ``participants`` simulated surgeons; returns :func:`study_status`.
 
@@ -116,11 +211,15 @@ def run_study(
         protocol: the study design.
         participants: number of simulated participants.
         seed: study seed.
-        make_agent: ``(SharedControlConfig) -> Policy``, a fresh agent per trial.
+        make_agent: ``(SharedControlConfig) -> Policy``, a fresh agent per trial. With ``workers > 1`` it must be
+            picklable (a module-level function or a ``functools.partial`` of one).
         config: the ``SharedControlConfig`` of every trial.
         agent_name: recorded in the database.
-        max_trials: stop after this many new trials (for tests and time-boxed runs; the rest resumes later).
+        max_trials: stop after this many new trials (for tests and time-boxed runs; the rest resumes later). It
+            runs the participants one after another.
         progress: show a progress bar.
+        workers: processes that run participants in parallel; each stores its own trials. The results do not
+            depend on it: every trial's randomness comes from its own seed.
     """
     from rich.progress import Progress
 
@@ -129,51 +228,159 @@ def run_study(
     from cosurgeon.operators.simulated import SimulatedSurgeon
     from cosurgeon.provenance import package_versions
 
+    if workers < 1:
+        raise ConfigError("workers must be at least 1")
     db = StudyDB.open(db_path)
     try:
         cfg_dict = {
             "participants": participants,
+            "operator": "simulated",
             "agent": agent_name,
             "shared_control": json.loads(json.dumps(dataclasses.asdict(config), default=str)),
         }
         db.bind(protocol.name, seed, cfg_dict, package_versions())
         params = SurgeonPopulation(seed).sample(participants)
-        pseeds = np.random.SeedSequence(seed).generate_state(participants)
-        new = 0
+        pseeds = _simulated_seeds(seed, participants)
+        blocks = [protocol.blocks(int(s)) for s in pseeds]
+        for p in range(participants):
+            _register(db, p, int(pseeds[p]), "simulated", dataclasses.asdict(params[p]), blocks[p])
         total_min = sum(protocol.minimum_trials(int(s)) for s in pseeds)
         with Progress(disable=not progress) as bar:
             task = bar.add_task(f"study {protocol.name}", total=total_min, completed=len(db.trials()))
-            for p in range(participants):
-                pseed = int(pseeds[p])
-                blocks = protocol.blocks(pseed)
-                db.add_participant(
-                    p, pseed, "simulated", dataclasses.asdict(params[p]), [dataclasses.asdict(b) for b in blocks]
-                )
-                while True:
-                    done = db.trials(p)
-                    slot = next_slot(blocks, done)
-                    if slot is None:
-                        break
-                    if max_trials is not None and new >= max_trials:
-                        return study_status(db)
-                    _, spec = slot
-                    index = len(done)
-                    tseed = trial_seed(seed, p, index)
-                    agent = None if spec.mode == "fc" else make_agent(config)
-                    result = run_trial(
-                        SimulatedSurgeon(params[p]),
-                        agent,
-                        spec.mode,
-                        spec.target,
-                        spec.obstacle,
-                        seed=tseed,
-                        config=config,
+            if workers == 1 or max_trials is not None or participants == 1:
+                budget = None if max_trials is None else [max_trials]
+                for p in range(participants):
+                    finished = _run_participant(
+                        db,
+                        p,
+                        blocks[p],
+                        seed,
+                        lambda p=p: SimulatedSurgeon(params[p]),  # type: ignore[misc]
+                        make_agent,
+                        config,
+                        run_trial,
+                        budget=budget,
+                        on_trial=lambda: bar.advance(task),
                     )
-                    log_rel = f"{db_path.stem}_logs/p{p:03d}_t{index:03d}.parquet"
-                    _write_log(db_path.parent / log_rel, result)
-                    db.commit_trial(_row(p, index, spec, tseed, result, log_rel, config.control_dt), result.events)
-                    new += 1
-                    bar.advance(task)
+                    if not finished:
+                        break
+            else:
+                _run_parallel(db, blocks, seed, params, make_agent, config, workers, bar, task)
+        return study_status(db)
+    finally:
+        db.close()
+
+
+def _run_parallel(
+    db: StudyDB,
+    blocks: list[list[Block]],
+    seed: int,
+    params: list[Any],
+    make_agent: Callable[[Any], Any],
+    config: Any,
+    workers: int,
+    bar: Any,
+    task: Any,
+) -> None:
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    todo = [p for p in range(len(blocks)) if next_slot(blocks[p], db.trials(p)) is not None]
+    # spawn, not fork: the parent may hold MuJoCo/OpenGL and torch state that must not be copied into workers.
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        futures = {
+            pool.submit(
+                _participant_job,
+                db.path,
+                p,
+                blocks[p],
+                seed,
+                params[p],
+                make_agent,
+                config,
+                os.getpid(),
+            )
+            for p in todo
+        }
+        try:
+            while futures:
+                finished, futures = wait(futures, timeout=0.5, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    f.result()  # re-raise a worker's error here
+                bar.update(task, completed=len(db.trials()))
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+
+
+def _register(db: StudyDB, p: int, pseed: int, kind: str, params: dict[str, Any], blocks: list[Block]) -> None:
+    known = {r["participant"]: r for r in db.participants()}
+    if p in known and known[p]["kind"] != kind:
+        raise ConfigError(
+            f"participant {p} in {db.path} is {known[p]['kind']}, not {kind}; pass another --participant or --db"
+        )
+    db.add_participant(p, pseed, kind, params, [dataclasses.asdict(b) for b in blocks])
+
+
+def run_person(
+    db_path: Path,
+    protocol: Protocol,
+    participant: int,
+    seed: int,
+    make_operator: Callable[[], Any],
+    make_agent: Callable[[Any], Any],
+    config: Any,
+    run_one: Callable[..., Any],
+    device: str,
+    agent_name: str = "expert",
+    before_trial: Callable[[int, TrialSpec], None] | None = None,
+    after_block: Callable[[int, int, Block], None] | None = None,
+) -> dict[str, Any]:
+    """Run (or resume) the protocol for one person at an input device; returns :func:`study_status`.
+
+    The person goes through the same slots, seeds, storage and resume as simulated participants, beginning with
+    the protocol's training block. Their block order is randomised by ``hash(seed, participant)`` and stored.
+
+    Args:
+        db_path: the study database (created if missing; a person study binds ``operator: person``).
+        protocol, seed: the study design and seed; a resumed database must match them.
+        participant: the person's participant id (unique in the database).
+        make_operator: returns the device operator for a trial (keyboard, gamepad, SpaceMouse, haptic).
+        make_agent, config: as for :func:`run_study`.
+        run_one: runs one trial with the person in the loop, e.g. :func:`cosurgeon.control.teleop.teleop`;
+            signature ``(operator, agent, mode, target, obstacle, seed=, config=) -> TrialResult``.
+        device: recorded as the participant's device.
+        before_trial: called with ``(trial_index, spec)`` before each trial (e.g. to show the next condition and
+            wait for the person to be ready).
+        after_block: called with ``(participant, block_index, block)`` when a block is complete (e.g. for a
+            NASA-TLX form).
+    """
+    from cosurgeon.provenance import package_versions
+
+    db = StudyDB.open(db_path)
+    try:
+        cfg_dict = {
+            "operator": "person",
+            "agent": agent_name,
+            "shared_control": json.loads(json.dumps(dataclasses.asdict(config), default=str)),
+        }
+        db.bind(protocol.name, seed, cfg_dict, package_versions())
+        pseed = _person_seed(seed, participant)
+        blocks = protocol.blocks(pseed)
+        _register(db, participant, pseed, "person", {"device": device}, blocks)
+        _run_participant(
+            db,
+            participant,
+            blocks,
+            seed,
+            make_operator,
+            make_agent,
+            config,
+            run_one,
+            before_trial=before_trial,
+            after_block=after_block,
+        )
         return study_status(db)
     finally:
         db.close()
@@ -196,10 +403,14 @@ def study_status(db: StudyDB | Path) -> dict[str, Any]:
         expected = 0
         if "protocol" in meta:
             protocol = get_protocol(meta["protocol"])
-            n = int(json.loads(meta.get("config", "{}")).get("participants", len(people)))
-            pseeds = np.random.SeedSequence(int(meta["seed"])).generate_state(n)
-            for p in range(n):
-                blocks = protocol.blocks(int(pseeds[p]))
+            # Registered participants carry their realised block order; a simulated study also expects the
+            # participants it has not reached yet.
+            orders = {int(r["participant"]): [Block(**b) for b in r["block_order"]] for r in people}
+            cfg = json.loads(meta.get("config", "{}"))
+            if cfg.get("operator", "simulated") == "simulated" and "participants" in cfg:
+                for p, pseed in enumerate(_simulated_seeds(int(meta["seed"]), int(cfg["participants"]))):
+                    orders.setdefault(p, protocol.blocks(pseed))
+            for p, blocks in orders.items():
                 mine = [t for t in trials if t["participant"] == p]
                 remaining = 0
                 for i, b in enumerate(blocks):
