@@ -120,3 +120,51 @@ def test_quick_training_writes_a_checkpoint_and_resumes(tmp_path: Path, demos: l
 def test_corrupt_checkpoint_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(CosurgeonError, match="missing"):
         GAILPolicy.load(tmp_path)
+
+
+def test_tgail_grid_covers_the_tool_yaw(demos: list) -> None:
+    sel = TransverseStarts(demos, (-0.09, -0.05, 0.03), (0.09, 0.05, 0.08), grid=(2, 1, 1, 4), stride=1000)
+    yaws = sorted({round(c["tip_yaw"], 6) for c in sel.candidates if "grasped" not in c and c["tip_yaw"] != 0.0})
+    np.testing.assert_allclose(yaws, np.array([-3, -1, 1, 3]) * np.pi / 8, atol=1e-6)  # bin centres of [-pi/2, pi/2)
+
+
+def test_argmax_batch_gives_each_parallel_episode_one_of_the_worst_points(demos: list) -> None:
+    sel = TransverseStarts(
+        demos, (-0.09, -0.05, 0.03), (0.09, 0.05, 0.08), grid=(2, 2, 1), stride=10, rule="argmax-batch", batch=3
+    )
+    sel.failure[:] = 0.1
+    sel.failure[[2, 7, 4]] = [0.9, 0.8, 0.7]
+    rng = np.random.default_rng(0)
+    sel.begin_iteration(rng)
+    assert [sel.sample(rng)[0] for _ in range(4)] == [2, 7, 4, 2]  # the 3 worst, worst first, then around again
+    assert list(sel.ranking()[:3]) == [2, 7, 4]
+    with pytest.raises(ConfigError, match="tgail_rule"):
+        GAILConfig(tgail_rule="best")
+
+
+def test_gradient_penalty_keeps_the_discriminator_smooth() -> None:
+    import torch
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(0, 1, (256, 19))
+    norms = []
+    for penalty in (0.0, 10.0):
+        disc = Discriminator(19, 5, (64, 64), 1e-2, seed=0)
+        expert = disc.inputs(x, np.full((256, 5), 0.2))
+        gen = disc.inputs(x, np.full((256, 5), -0.2))
+        update_discriminator(disc, expert, gen, 300, 128, np.random.default_rng(1), grad_penalty=penalty)
+        xm = ((expert + gen) / 2).requires_grad_(True)
+        (g,) = torch.autograd.grad(disc.net(xm).sum(), xm)
+        norms.append(float(g.norm(dim=1).mean()))
+    assert norms[1] < 0.5 * norms[0]  # the penalty flattens D between the two classes
+
+
+def test_train_set_overrides_are_checked() -> None:
+    from click.testing import CliRunner
+
+    from cosurgeon.cli.main import _gail_config, app
+
+    cfg = _gail_config("tgail", False, None, ("tgail_rule=prioritised", "net_arch=64,64", "select_best=false"))
+    assert cfg.tgail_rule == "prioritised" and cfg.net_arch == (64, 64) and cfg.select_best is False
+    res = CliRunner().invoke(app, ["train", "gail", "--demos", "x", "--out", "y", "--set", "no_such=1"])
+    assert res.exit_code == 2 and "GAILConfig field" in res.output

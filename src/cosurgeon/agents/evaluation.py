@@ -25,6 +25,8 @@ __all__ = [
     "generalization_starts",
     "plot_generalization",
     "plot_training_curves",
+    "run_generalization",
+    "write_generalization",
 ]
 
 GENERALIZATION_BOX: tuple[tuple[float, float, float], tuple[float, float, float]] = (
@@ -95,10 +97,113 @@ def evaluate_generalization(
                 "n": len(starts),
                 "rate": k / max(1, len(starts)),
                 "success": flags,
+                "steps": steps,
                 "mean_steps": float(np.mean(steps)) if steps else math.nan,
             }
     env.close()
     return out
+
+
+def _evaluate_chunk(spec: str, starts: list[dict[str, Any]], target: str, obstacle: str) -> list[tuple[bool, int]]:
+    """Worker: load the agent ``spec`` and run it from ``starts``; (success, steps) per start."""
+    from cosurgeon.agents.registry import load_policy
+
+    res = evaluate_generalization({spec: load_policy(spec)}, starts, target, obstacle)[spec]
+    return list(zip(res["success"], res["steps"], strict=True))
+
+
+def run_generalization(
+    agents: Sequence[str],
+    n_starts: int,
+    seed: int,
+    target: str = "far",
+    obstacle: str = "none",
+    workers: int = 1,
+    progress: bool = False,
+) -> tuple[list[dict[str, Any]], dict[str, dict[str, Any]]]:
+    """The generalisation test for agents given by name or path (``expert``, shipped names, checkpoints).
+
+    Args:
+        agents: agent specs for :func:`~cosurgeon.agents.registry.load_policy`.
+        n_starts, seed: the start set (:func:`generalization_starts`).
+        target, obstacle: the environment variant.
+        workers: processes; each runs a share of the starts. The counts do not depend on it.
+        progress: show a progress bar.
+
+    Returns:
+        ``(starts, results)`` with ``results`` as from :func:`evaluate_generalization`.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from rich.progress import Progress
+
+    from cosurgeon.agents.registry import load_policy
+
+    starts = generalization_starts(n_starts, seed, target, obstacle)
+    for a in agents:
+        load_policy(a)  # fail early, with the loader's message, on a missing or corrupt agent
+    if workers <= 1:
+        return starts, evaluate_generalization(
+            {a: load_policy(a) for a in agents}, starts, target, obstacle, progress=progress
+        )
+    chunk = max(1, math.ceil(len(starts) / (4 * workers)))
+    pieces = [starts[i : i + chunk] for i in range(0, len(starts), chunk)]
+    results: dict[str, dict[str, Any]] = {}
+    with (
+        ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool,
+        Progress(disable=not progress, transient=True) as bar,
+    ):
+        jobs = {a: [pool.submit(_evaluate_chunk, a, piece, target, obstacle) for piece in pieces] for a in agents}
+        for a in agents:
+            task = bar.add_task(f"generalisation: {a}", total=len(starts))
+            pairs: list[tuple[bool, int]] = []
+            for fut, piece in zip(jobs[a], pieces, strict=True):
+                pairs.extend(fut.result())
+                bar.advance(task, len(piece))
+            flags = [bool(ok) for ok, _ in pairs]
+            results[a] = {
+                "successes": int(sum(flags)),
+                "n": len(starts),
+                "rate": sum(flags) / max(1, len(starts)),
+                "success": flags,
+                "steps": [int(k) for _, k in pairs],
+                "mean_steps": float(np.mean([k for _, k in pairs])) if pairs else math.nan,
+            }
+    return starts, results
+
+
+def write_generalization(
+    names: list[str], n_starts: int, seed: int, demos_path: Path | None, out: Path, workers: int, progress: bool
+) -> dict[str, Any]:
+    """Run the generalisation test; write its figure and ``generalization.json`` into ``out``; return the run record.
+
+    ``demos_path`` (optional) sets the target and obstacle and draws the demonstrations' paths in the figure.
+    """
+    from cosurgeon.data.demos import demos_env_kwargs, load_demos
+    from cosurgeon.provenance import run_record, write_json
+    from cosurgeon.sim.scene import SceneLayout, peg_positions
+
+    env_kwargs = demos_env_kwargs(demos_path) if demos_path else {"target": "far", "obstacle": "none"}
+    starts, results = run_generalization(names, n_starts, seed, workers=workers, progress=progress, **env_kwargs)
+    paths = [t.observations[:, :3] for t in load_demos(demos_path)] if demos_path else []
+    layout = SceneLayout()
+    goal = layout.far_peg if env_kwargs["target"] == "far" else layout.close_peg
+    figs = plot_generalization(
+        results, starts, paths, peg_positions(layout), goal, layout.start_peg, out / "generalization"
+    )
+    record = run_record(
+        "evaluate generalization",
+        {"agents": names, "n_starts": n_starts, **env_kwargs},
+        seed,
+        agents={n: {k: v for k, v in r.items() if k not in ("success", "steps")} for n, r in results.items()},
+        figures=[str(f) for f in figs],
+    )
+    write_json(
+        out / "generalization.json",
+        {**record, "starts": starts, "success": {n: r["success"] for n, r in results.items()}},
+    )
+    return record
 
 
 def _pyplot() -> Any:

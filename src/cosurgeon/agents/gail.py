@@ -43,6 +43,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from cosurgeon.agents.features import TASK_FEATURE_DIM, task_features
 from cosurgeon.data.demos import Trajectory
 from cosurgeon.envs.peg_transfer import OBS_LAYOUT
 from cosurgeon.errors import ConfigError, CosurgeonError, MissingExtraError
@@ -60,6 +61,8 @@ __all__ = [
 ]
 
 VARIANTS: tuple[str, ...] = ("gail", "random-gail", "tgail")
+#: tGAIL start-selection rules (see :class:`TransverseStarts`).
+TGAIL_RULES: tuple[str, ...] = ("argmax", "argmax-batch", "prioritised")
 
 
 def _torch() -> Any:
@@ -77,7 +80,7 @@ class GAILConfig:
     variant: str = "gail"
     """``gail`` (episodes start where the demonstrations start), ``random-gail`` (uniformly random starts) or
     ``tgail`` (the worst start point, Algorithm 1)."""
-    total_timesteps: int = 400_000
+    total_timesteps: int = 300_000
     """Environment steps of generator experience."""
     n_envs: int = 8
     """Parallel environments (one process, SB3 DummyVecEnv)."""
@@ -117,24 +120,49 @@ class GAILConfig:
     """Length of training episodes [s]."""
     eval_every: int = 10
     """Evaluate (and checkpoint) every this many iterations."""
-    eval_episodes: int = 20
-    """Seeded random starts per evaluation (plus one from the demonstrations' start)."""
-    tgail_rule: str = "argmax"
-    """tGAIL start selection: ``argmax`` (the paper's rule) or ``prioritised``."""
+    eval_episodes: int = 40
+    """Seeded random starts per evaluation (plus one from the demonstrations' start). Their seeds are not the
+    generalisation test's."""
+    select_best: bool = True
+    """Keep, as the trained agent (``policy.zip``), the evaluated policy with the highest random-start success
+    (ties go to the later one); otherwise the final policy. Applies to every variant alike."""
+    lr_final_fraction: float = 0.1
+    """The PPO learning rate falls linearly from ``learning_rate`` to this fraction of it over training."""
+    tgail_rule: str = "argmax-batch"
+    """tGAIL start selection: ``argmax`` (the paper's rule: every episode of an iteration starts from the worst
+    candidate), ``argmax-batch`` (each of the ``n_envs`` parallel episodes starts from one of the ``n_envs`` worst
+    candidates: ``n_envs`` worst points per iteration instead of one) or ``prioritised`` (sampling by failure
+    rate)."""
     tgail_beta: float = 0.3
     """tGAIL running failure-rate update weight."""
-    tgail_grid: tuple[int, int, int] = (4, 3, 2)
-    """tGAIL coarse grid of tool-tip starts over the start box (x, y, z points)."""
+    tgail_grid: tuple[int, int, int, int] = (4, 3, 2, 4)
+    """tGAIL coarse grid over the start space: x, y and z points over the start box, and tool yaws. The yaws are the
+    centres of equal bins of [-pi/2, pi/2), which is every jaw orientation (the jaws are symmetric)."""
     tgail_stride: int = 6
     """tGAIL: every this many steps along each expert trajectory becomes a candidate."""
     torch_threads: int = 1
     """PyTorch CPU threads (small networks run fastest on one)."""
+    features: str = "task"
+    """Input of the policy and the discriminator: ``task`` (the task-frame features of
+    :mod:`cosurgeon.agents.features`) or ``raw`` (the 19-D observation, standardised by the demonstrations)."""
+    disc_grad_penalty: float = 10.0
+    """Weight of the zero-centred gradient penalty on the discriminator at points between expert and generator
+    inputs (Gulrajani et al. 2017; Thanh-Tung et al. 2019). It keeps ``D`` smooth, so its reward keeps pointing
+    towards the expert instead of saturating; 0 disables it."""
+    bc_reg_steps: int = 4
+    """Behaviour-cloning minibatch steps on the demonstrations after every PPO update (0 disables): a BC term that
+    keeps the generator near the demonstrated actions on the demonstrated states (Jena et al. 2020). The same for all
+    variants."""
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ConfigError(f"unknown GAIL variant {self.variant!r}; use one of {', '.join(VARIANTS)}")
-        if self.tgail_rule not in ("argmax", "prioritised"):
-            raise ConfigError("tgail_rule must be 'argmax' or 'prioritised'")
+        if self.tgail_rule not in TGAIL_RULES:
+            raise ConfigError(f"tgail_rule must be one of {', '.join(TGAIL_RULES)}, not {self.tgail_rule!r}")
+        if self.features not in ("task", "raw"):
+            raise ConfigError(f"features must be 'task' or 'raw', not {self.features!r}")
+        if self.disc_grad_penalty < 0 or self.bc_reg_steps < 0:
+            raise ConfigError("disc_grad_penalty and bc_reg_steps must be >= 0")
         for name in (
             "total_timesteps",
             "n_envs",
@@ -148,6 +176,8 @@ class GAILConfig:
         ):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be at least 1")
+        if not 0 < self.lr_final_fraction <= 1:
+            raise ConfigError("lr_final_fraction must be in (0, 1]")
         if not 0 < self.gamma < 1:
             raise ConfigError("gamma must be in (0, 1)")
         if self.n_steps < round(self.time_limit / 0.1):
@@ -157,19 +187,37 @@ class GAILConfig:
 # --------------------------------------------------------------------------------------------- normalisation
 @dataclass(frozen=True)
 class ObsNormalizer:
-    """Fixed affine observation scaling from the demonstrations: ``(obs - mean) / std``."""
+    """The learners' input map. ``kind="raw"``: ``(obs - mean) / std`` with statistics of the demonstrations;
+    ``kind="task"``: :func:`~cosurgeon.agents.features.task_features` (``mean``/``std`` unused)."""
 
     mean: NDArray[np.float32]  # (19,)
     std: NDArray[np.float32]  # (19,)
+    kind: str = "raw"
 
     @classmethod
-    def from_demos(cls, trajectories: Sequence[Trajectory]) -> ObsNormalizer:
+    def from_demos(cls, trajectories: Sequence[Trajectory], kind: str = "raw") -> ObsNormalizer:
         """Statistics of all demonstration observations; ``std`` is floored at 1 cm / 0.1 rad scale."""
         obs = np.concatenate([t.observations for t in trajectories]).astype(np.float64)
-        return cls(obs.mean(0).astype(np.float32), np.maximum(obs.std(0), 0.01).astype(np.float32))
+        return cls(obs.mean(0).astype(np.float32), np.maximum(obs.std(0), 0.01).astype(np.float32), kind)
+
+    @property
+    def dim(self) -> int:
+        """Size of the mapped input."""
+        return TASK_FEATURE_DIM if self.kind == "task" else int(self.mean.shape[0])
 
     def __call__(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
+        if self.kind == "task":
+            return task_features(obs)
         return ((np.asarray(obs, dtype=np.float32) - self.mean) / self.std).astype(np.float32)
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-ready form (``normalizer.json``)."""
+        return {"kind": self.kind, "mean": self.mean.tolist(), "std": self.std.tolist()}
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> ObsNormalizer:
+        """Inverse of :meth:`to_json`; files without ``kind`` are ``raw``."""
+        return cls(np.asarray(d["mean"], np.float32), np.asarray(d["std"], np.float32), str(d.get("kind", "raw")))
 
 
 class NormalizeObs(gym.ObservationWrapper):
@@ -178,8 +226,7 @@ class NormalizeObs(gym.ObservationWrapper):
     def __init__(self, env: gym.Env[Any, Any], normalizer: ObsNormalizer) -> None:
         super().__init__(env)
         self.normalizer = normalizer
-        n = env.observation_space.shape[0]  # type: ignore[index]
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (normalizer.dim,), np.float32)
 
     def observation(self, observation: Any) -> NDArray[np.float32]:
         return self.normalizer(observation)
@@ -250,11 +297,12 @@ class TransverseStarts(StartStates):
         trajectories: Sequence[Trajectory],
         start_low: Sequence[float],
         start_high: Sequence[float],
-        grid: tuple[int, int, int] = (4, 3, 2),
+        grid: tuple[int, int, int, int] = (4, 3, 2, 4),
         stride: int = 6,
         beta: float = 0.3,
         rule: str = "argmax",
         is_clear: Callable[[NDArray[np.float64]], bool] | None = None,
+        batch: int = 1,
     ) -> None:
         self.candidates: list[dict[str, Any]] = []
         for t in trajectories:
@@ -262,26 +310,35 @@ class TransverseStarts(StartStates):
                 self.candidates.append(_start_from_obs(t.observations[k]))
         lo, hi = np.asarray(start_low, dtype=np.float64), np.asarray(start_high, dtype=np.float64)
         axes = [np.linspace(lo[i], hi[i], grid[i]) for i in range(3)]
-        for x in axes[0]:
-            for y in axes[1]:
-                for z in axes[2]:
-                    p = np.array([x, y, z])
-                    if is_clear is None or is_clear(p):
-                        self.candidates.append({"tip_pos": p.tolist(), "tip_yaw": 0.0})
+        n_yaw = grid[3] if len(grid) > 3 else 1
+        yaws = -math.pi / 2 + (np.arange(n_yaw) + 0.5) * math.pi / n_yaw
+        for x, y, z in itertools.product(*axes):
+            p = np.array([x, y, z])
+            if is_clear is None or is_clear(p):
+                self.candidates.extend({"tip_pos": p.tolist(), "tip_yaw": float(w)} for w in yaws)
         self.failure = np.ones(len(self.candidates))
         self.tries = np.zeros(len(self.candidates), dtype=np.int64)
-        self.beta, self.rule = float(beta), rule
+        self.beta, self.rule, self.batch = float(beta), rule, int(batch)
         self.current = 0
+        self._worst, self._cursor = [0], 0
+
+    def ranking(self) -> NDArray[np.int64]:
+        """Candidate indices from worst to best: highest failure rate first, then least tried, then lowest index."""
+        return np.lexsort((np.arange(len(self.failure)), self.tries, -self.failure))
 
     def begin_iteration(self, rng: np.random.Generator) -> None:
-        worst = self.failure.max()
-        ties = np.flatnonzero(self.failure >= worst - 1e-12)
-        self.current = int(ties[np.argmin(self.tries[ties])])
+        order = self.ranking()
+        self.current = int(order[0])
+        self._worst = [int(i) for i in order[: max(1, self.batch)]]
+        self._cursor = 0
 
     def sample(self, rng: np.random.Generator) -> tuple[int, dict[str, Any] | None]:
         if self.rule == "prioritised":
             p = self.failure + 0.05
             i = int(rng.choice(len(p), p=p / p.sum()))
+        elif self.rule == "argmax-batch":
+            i = self._worst[self._cursor % len(self._worst)]
+            self._cursor += 1
         else:
             i = self.current
         return i, dict(self.candidates[i])
@@ -368,8 +425,12 @@ def update_discriminator(
     updates: int,
     batch: int,
     rng: np.random.Generator,
+    grad_penalty: float = 0.0,
 ) -> dict[str, float]:
     """Binary cross-entropy steps: expert inputs labelled 1, generator inputs 0.
+
+    With ``grad_penalty > 0`` each step adds ``grad_penalty * E ||grad_x logit(x)||^2`` at random points ``x``
+    on the segments between the expert and generator minibatch inputs (a zero-centred gradient penalty).
 
     Args:
         disc: the discriminator.
@@ -388,8 +449,14 @@ def update_discriminator(
     for _ in range(updates):
         ie = rng.integers(0, expert.shape[0], batch)
         ig = rng.integers(0, generator.shape[0], batch)
-        le, lg = disc.net(expert[ie]), disc.net(generator[ig])
+        xe, xg = expert[ie], generator[ig]
+        le, lg = disc.net(xe), disc.net(xg)
         loss = bce(le, torch.ones_like(le)) + bce(lg, torch.zeros_like(lg))
+        if grad_penalty > 0:
+            u = torch.rand(batch, 1)
+            xm = (u * xe + (1 - u) * xg).requires_grad_(True)
+            (grad,) = torch.autograd.grad(disc.net(xm).sum(), xm, create_graph=True)
+            loss = loss + grad_penalty * (grad**2).sum(-1).mean()
         disc.opt.zero_grad()
         loss.backward()
         disc.opt.step()
@@ -461,14 +528,14 @@ class GAILPolicy:
 
     @classmethod
     def load(cls, directory: Path) -> GAILPolicy:
-        """Load ``model.zip`` and ``normalizer.json`` from a checkpoint directory."""
+        """Load the agent (``policy.zip``, else ``model.zip``) and ``normalizer.json`` from a checkpoint directory."""
         from stable_baselines3 import PPO
 
         directory = Path(directory)
         try:
-            norm = json.loads((directory / "normalizer.json").read_text())
-            normalizer = ObsNormalizer(np.asarray(norm["mean"], np.float32), np.asarray(norm["std"], np.float32))
-            model = PPO.load(directory / "model.zip", device="cpu")
+            normalizer = ObsNormalizer.from_json(json.loads((directory / "normalizer.json").read_text()))
+            best = directory / "policy.zip"
+            model = PPO.load(best if best.is_file() else directory / "model.zip", device="cpu")
             meta = json.loads((directory / "checkpoint.json").read_text())
         except FileNotFoundError as exc:
             raise CosurgeonError(f"checkpoint {directory} is incomplete: {exc.filename} is missing") from None
@@ -478,27 +545,53 @@ class GAILPolicy:
 
 
 # ---------------------------------------------------------------------------------------------- training
+class BehaviourCloning:
+    """MSE between the PPO policy's action mean and the demonstrated actions, minimised by its own Adam.
+
+    Args:
+        model: an SB3 PPO model; only its policy network (and not the value network) is trained.
+        obs: (N, d) mapped demonstration inputs.
+        act: (N, 5) demonstrated actions (clipped to [-1, 1]).
+        lr: Adam learning rate.
+        seed: minibatch order.
+    """
+
+    def __init__(self, model: Any, obs: NDArray[np.float32], act: NDArray[np.float32], lr: float, seed: int) -> None:
+        torch = _torch()
+        self.torch, self.policy = torch, model.policy
+        self.x, self.y = torch.as_tensor(obs), torch.as_tensor(np.clip(act, -1, 1))
+        self.opt = torch.optim.Adam(self.policy.parameters(), lr=lr)
+        self.rng = np.random.default_rng(seed)
+
+    def step(self, idx: NDArray[np.int64]) -> float:
+        """One Adam step on the demonstration pairs ``idx``; returns the minibatch loss."""
+        mean = self.policy.get_distribution(self.x[idx]).distribution.mean
+        loss = ((mean - self.y[idx]) ** 2).mean()
+        self.opt.zero_grad()
+        loss.backward()
+        self.opt.step()
+        return float(loss.detach())
+
+    def epochs(self, n: int, batch: int = 256) -> float:
+        """``n`` passes over the demonstrations in random order; returns the last minibatch loss."""
+        loss = math.nan
+        for _ in range(n):
+            idx = self.rng.permutation(len(self.x))
+            for k in range(0, len(idx), batch):
+                loss = self.step(idx[k : k + batch])
+        return loss
+
+    def steps(self, n: int, batch: int = 256) -> float:
+        """``n`` minibatch steps on random demonstration pairs; returns the mean loss."""
+        losses = [self.step(self.rng.integers(0, len(self.x), batch)) for _ in range(n)]
+        return float(np.mean(losses)) if losses else math.nan
+
+
 def behaviour_cloning(model: Any, obs: NDArray[np.float32], act: NDArray[np.float32], epochs: int, seed: int) -> float:
-    """Fit the PPO policy's action mean to the demonstrations by MSE; returns the final loss."""
-    torch = _torch()
+    """Fit the PPO policy's action mean to the demonstrations by MSE (Adam, lr 1e-3); returns the final loss."""
     if epochs <= 0:
         return math.nan
-    rng = np.random.default_rng(seed)
-    pol = model.policy
-    opt = torch.optim.Adam(pol.parameters(), lr=1e-3)
-    x, y = torch.as_tensor(obs), torch.as_tensor(np.clip(act, -1, 1))
-    loss_v = math.nan
-    for _ in range(epochs):
-        idx = rng.permutation(len(x))
-        for k in range(0, len(x), 256):
-            b = idx[k : k + 256]
-            mean = pol.get_distribution(x[b]).distribution.mean
-            loss = ((mean - y[b]) ** 2).mean()
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            loss_v = float(loss.detach())
-    return loss_v
+    return BehaviourCloning(model, obs, act, 1e-3, seed).epochs(epochs)
 
 
 def evaluate_policy(
@@ -538,6 +631,8 @@ def train_gail(
     torch = _torch()
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
+    from stable_baselines3.common.utils import ConstantSchedule
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from cosurgeon.data.demos import stack
@@ -550,7 +645,7 @@ def train_gail(
     kwargs.setdefault("target", "far")
     kwargs.setdefault("obstacle", "none")
     train_kwargs = dict(kwargs, time_limit=config.time_limit)
-    normalizer = ObsNormalizer.from_demos(trajectories)
+    normalizer = ObsNormalizer.from_demos(trajectories, config.features)
 
     probe = PegTransferEnv(**train_kwargs)
     if config.variant == "gail":
@@ -567,6 +662,7 @@ def train_gail(
             config.tgail_beta,
             config.tgail_rule,
             is_clear=lambda p: not probe.sim.obstacle_blocks(p, 0.012),
+            batch=config.n_envs,
         )
     probe.close()
 
@@ -580,7 +676,7 @@ def train_gail(
 
     venv = DummyVecEnv([make(i) for i in range(config.n_envs)])
     venv.seed(seed)
-    disc = Discriminator(19, 5, config.disc_hidden, config.disc_lr, seed)
+    disc = Discriminator(normalizer.dim, 5, config.disc_hidden, config.disc_lr, seed)
     wrapper_cls = _vec_reward_wrapper()
     rew_env = wrapper_cls(venv, disc, config.gamma)
     policy_kwargs = {"net_arch": list(config.net_arch), "log_std_init": config.log_std_init}
@@ -606,7 +702,7 @@ def train_gail(
     expert_in = torch.cat([disc.inputs(demo_obs_n, demo_act), disc.absorbing(len(trajectories))])
     rng = np.random.default_rng(seed)
     curve: list[dict[str, Any]] = []
-    iteration, bc_loss = 0, math.nan
+    iteration, bc_loss, best_score = 0, math.nan, -math.inf
     state_file = out / "state.json"
     started = time.perf_counter()
     elapsed_before = 0.0
@@ -616,10 +712,14 @@ def train_gail(
         disc.net.load_state_dict(torch.load(out / "discriminator.pt", weights_only=True))
         selector.load_state_dict(state.get("selector", {}))
         curve, iteration = state["curve"], int(state["iteration"])
+        best_score = float(state.get("best_score", -math.inf))
         elapsed_before = float(state.get("elapsed_s", 0.0))
         rng = np.random.default_rng([seed, iteration])
     else:
         bc_loss = behaviour_cloning(model, demo_obs_n, demo_act, config.bc_epochs, seed)
+    bc_reg = BehaviourCloning(model, demo_obs_n, demo_act, 3e-4, seed + 1)
+    # A logger of our own: otherwise every PPO.learn call makes a fresh SB3-<time> folder in the temp directory.
+    model.set_logger(Logger(folder=None, output_formats=[]))
 
     demo_start = [dict(trajectories[0].options) or _start_from_obs(trajectories[0].observations[0])]
     eval_seeds = list(range(10_000 + seed * 100, 10_000 + seed * 100 + config.eval_episodes))
@@ -630,11 +730,17 @@ def train_gail(
     def save(final: bool) -> None:
         model.save(out / "model.zip")
         torch.save(disc.net.state_dict(), out / "discriminator.pt")
-        write_json(out / "normalizer.json", {"mean": normalizer.mean.tolist(), "std": normalizer.std.tolist()})
+        write_json(out / "normalizer.json", normalizer.to_json())
         elapsed = elapsed_before + time.perf_counter() - started
         write_json(
             state_file,
-            {"iteration": iteration, "curve": curve, "selector": selector.state_dict(), "elapsed_s": elapsed},
+            {
+                "iteration": iteration,
+                "curve": curve,
+                "selector": selector.state_dict(),
+                "elapsed_s": elapsed,
+                "best_score": best_score,
+            },
         )
         write_json(
             out / "checkpoint.json",
@@ -650,6 +756,8 @@ def train_gail(
                 train_seconds=elapsed,
                 final=final,
                 bc_loss=bc_loss,
+                best_score=best_score,
+                agent="policy.zip: " + ("best evaluated policy" if config.select_best else "final policy"),
                 demos=len(trajectories),
             ),
         )
@@ -665,20 +773,26 @@ def train_gail(
     with Progress(*columns, disable=not progress) as bar:
         task = bar.add_task("train", total=iterations, completed=iteration, status="")
         while iteration < iterations:
+            lr = config.learning_rate * (1.0 - (1.0 - config.lr_final_fraction) * iteration / max(1, iterations - 1))
+            model.lr_schedule = ConstantSchedule(lr)
             selector.begin_iteration(rng)
             # Every rollout starts fresh episodes, from this iteration's start point (tGAIL) or distribution.
             model._last_obs = rew_env.reset()
             model._last_episode_starts = np.ones((config.n_envs,), dtype=bool)
             model.learn(total_timesteps=rollout_size, reset_num_timesteps=False, progress_bar=False)
             buf = model.rollout_buffer
-            gen_obs = buf.observations.reshape(-1, 19)
+            gen_obs = buf.observations.reshape(-1, normalizer.dim)
             gen_act = buf.actions.reshape(-1, 5)
             finished, rew_env.finished = rew_env.finished, []
             n_abs = sum(1 for _, s in finished if s)
             gen_in = disc.inputs(gen_obs, gen_act)
             if n_abs:
                 gen_in = torch.cat([gen_in, disc.absorbing(n_abs)])
-            stats = update_discriminator(disc, expert_in, gen_in, config.disc_updates, config.disc_batch, rng)
+            stats = update_discriminator(
+                disc, expert_in, gen_in, config.disc_updates, config.disc_batch, rng, config.disc_grad_penalty
+            )
+            if config.bc_reg_steps:
+                stats["bc_reg_loss"] = bc_reg.steps(config.bc_reg_steps)
             for start_id, success in finished:
                 selector.record(start_id, success)
             iteration += 1
@@ -696,8 +810,11 @@ def train_gail(
                     **stats,
                 }
                 curve.append(row)
+                if not config.select_best or row["success_random"] >= best_score:
+                    best_score = row["success_random"]
+                    model.save(out / "policy.zip")
                 save(final=iteration == iterations)
                 bar.update(task, status=f"random-start success {row['success_random']:.2f}")
             bar.update(task, completed=iteration)
     rew_env.close()
-    return GAILPolicy(model, normalizer, config.variant)
+    return GAILPolicy.load(out)

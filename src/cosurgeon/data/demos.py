@@ -39,6 +39,7 @@ __all__ = [
     "DEMOS_FORMAT_VERSION",
     "DemoFileError",
     "Trajectory",
+    "demos_env_kwargs",
     "load_demos",
     "record_demos",
     "write_demos",
@@ -291,6 +292,12 @@ def _read_sidecar(path: Path) -> dict[str, Any]:
             "upgrade cosurgeon"
         )
     return meta
+
+
+def demos_env_kwargs(path: Path | str) -> dict[str, Any]:
+    """The ``target`` and ``obstacle`` a demonstration set was recorded in (from its sidecar)."""
+    meta = _read_sidecar(Path(path))["config"]
+    return {"target": meta["target"], "obstacle": meta["obstacle"]}
 
 
 def load_demos(path: Path | str) -> list[Trajectory]:

@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# Trains the default agents shipped in src/cosurgeon/agents/pretrained/, with the project's own commands and seed 0,
+# and copies the files an agent needs (not the resume state) into the package. Usage:
+#   scripts/train-shipped-agents.sh [WORKDIR]        (default runs/shipped; about 15 minutes on 2 cores)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+W="${1:-runs/shipped}"
+C=".venv/bin/cosurgeon"
+DEST="src/cosurgeon/agents/pretrained"
+mkdir -p "$W"
+[ -f "$W/demos/demos.json" ] || $C demos record --n 10 --out "$W/demos" --seed 0
+$C train maxent-irl --demos "$W/demos" --out "$W/maxent-irl" --seed 0
+# The three GAIL variants share the 2 cores; each is well under its 20-minute budget even so.
+for a in gail random-gail tgail; do
+  $C train "$a" --demos "$W/demos" --out "$W/$a" --seed 0 --resume > "$W/$a.log" 2>&1 &
+done
+wait
+for a in maxent-irl gail random-gail tgail; do
+  mkdir -p "$DEST/$a"
+  for f in checkpoint.json normalizer.json policy.zip policy.npz; do
+    [ -f "$W/$a/$f" ] && cp "$W/$a/$f" "$DEST/$a/"
+  done
+done
+.venv/bin/python - "$DEST" <<'PY'
+import json, sys
+from pathlib import Path
+for d in sorted(Path(sys.argv[1]).iterdir()):
+    if not (d / "checkpoint.json").is_file():
+        continue
+    m = json.loads((d / "checkpoint.json").read_text())
+    secs = m.get("train_seconds", m.get("train_time_s", 0.0))
+    lines = [
+        f"# Shipped agent: {d.name}",
+        "",
+        "Trained by the project's own command (scripts/train-shipped-agents.sh), on the 2-core development machine:",
+        "",
+        "```bash",
+        "cosurgeon demos record --n 10 --out DEMOS --seed 0",
+        "cosurgeon " + " ".join(a if "/" not in a else ("DEMOS" if a.endswith("demos") else "OUT") for a in m["argv"]),
+        "```",
+        "",
+        f"- seed: {m['seed']}; created {m['created_utc']}; training time {secs:.0f} s",
+    ]
+    if "best_score" in m:
+        lines.append(f"- kept policy: {m.get('agent', '')}; its evaluation success on 40 seeded random starts: "
+                     f"{m['best_score']:.3f}; steps trained: {m.get('timesteps')}")
+    lines.append(f"- versions: {', '.join(f'{k} {v}' for k, v in m['versions'].items())}")
+    (d / "README.md").write_text("\n".join(lines) + "\n")
+    print("wrote", d / "README.md")
+PY

@@ -1,0 +1,82 @@
+"""Task-frame features of a ``cosurgeon/PegTransfer-v0`` observation, for the continuous learners.
+
+The raw observation holds world positions. A policy that imitates ten demonstrations from one start sees those
+positions only along the demonstrations' path, so it cannot tell what to do from a start elsewhere. The task-frame
+features are the quantities the task is defined by, so that they look the same wherever the tool starts:
+
+==============  =====  ==========================================================================================
+slice           size   meaning
+==============  =====  ==========================================================================================
+``0:3``         3      grasp tab minus tool tip, divided by 0.05 m (coarse)
+``3:6``         3      ``tanh`` of the same vector divided by 4 mm (fine: millimetre precision near the tab)
+``6:9``         3      goal-peg top minus block centre, divided by 0.05 m
+``9:12``        3      ``tanh`` of the same vector divided by 4 mm
+``12``          1      yaw error of the jaws against the tab, modulo pi, divided by pi/2 (in [-1, 1))
+``13``          1      jaw opening angle [rad]
+``14``          1      grasped flag (0 or 1)
+``15``          1      tool-tip height above 3 cm, divided by 3 cm
+``16``          1      block-centre height above 3 cm, divided by 3 cm
+==============  =====  ==========================================================================================
+
+The jaws are symmetric, so a yaw error of ``e`` and ``e + pi`` grasp alike; the error is wrapped to
+``[-pi/2, pi/2)``. The map is a pure function of one observation and is the same for every learner that uses it
+(GAIL, Random GAIL and tGAIL, their discriminators included), so their comparison is unaffected.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cosurgeon.envs.peg_transfer import OBS_LAYOUT
+
+__all__ = ["TASK_FEATURE_DIM", "block_yaw", "task_features"]
+
+TASK_FEATURE_DIM = 17
+
+_COARSE = 0.05  # [m]
+_FINE = 0.004  # [m]
+_HEIGHT0 = 0.03  # [m]
+
+
+def block_yaw(quat: NDArray[np.floating]) -> NDArray[np.float64]:
+    """Yaw [rad] of (..., 4) quaternions ``(w, x, y, z)`` about the world z axis."""
+    q = np.asarray(quat, dtype=np.float64)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.asarray(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+
+
+def task_features(obs: NDArray[np.floating]) -> NDArray[np.float32]:
+    """Task-frame features (see the module table) of one (19,) observation or a batch (N, 19).
+
+    Returns:
+        (17,) or (N, 17) float32.
+    """
+    o = np.asarray(obs, dtype=np.float64)
+    single = o.ndim == 1
+    o = np.atleast_2d(o)
+    if o.shape[1] != 19:
+        raise ValueError(f"task_features expects observations of size 19, got {o.shape[1]}")
+    rel_tab = o[:, OBS_LAYOUT["block_rel"]]
+    block = o[:, OBS_LAYOUT["block_pos"]]
+    rel_goal = o[:, OBS_LAYOUT["goal_pos"]] - block
+    tip_z = o[:, OBS_LAYOUT["tip_pos"]][:, 2:3]
+    yaw_err = block_yaw(o[:, OBS_LAYOUT["block_quat"]]) - o[:, OBS_LAYOUT["tip_yaw"]][:, 0]
+    yaw_err = (yaw_err + math.pi / 2) % math.pi - math.pi / 2
+    f = np.concatenate(
+        [
+            rel_tab / _COARSE,
+            np.tanh(rel_tab / _FINE),
+            rel_goal / _COARSE,
+            np.tanh(rel_goal / _FINE),
+            yaw_err[:, None] / (math.pi / 2),
+            o[:, OBS_LAYOUT["jaw"]],
+            o[:, OBS_LAYOUT["grasped"]],
+            (tip_z - _HEIGHT0) / _HEIGHT0,
+            (block[:, 2:3] - _HEIGHT0) / _HEIGHT0,
+        ],
+        axis=1,
+    ).astype(np.float32)
+    return f[0] if single else f
