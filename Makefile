@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test test-all lint typecheck check bench clean
+.PHONY: install reproduce demo test test-all lint typecheck check bench clean
 
 $(STAMP): pyproject.toml scripts/install-system-deps.sh
 	bash scripts/install-system-deps.sh
@@ -18,7 +18,12 @@ $(STAMP): pyproject.toml scripts/install-system-deps.sh
 
 install: $(STAMP)
 
-## The main job (until `cosurgeon reproduce` lands): measure the scripted expert, then record and render an episode.
+## The main job: the paper end to end with the shipped agents (demonstrations, generalisation test, both simulated
+## studies, report in out/reproduce/report/index.html). About 15 minutes on 2 cores; rerun to resume.
+reproduce: install
+	$(BIN)/cosurgeon reproduce --out out/reproduce
+
+## A quick look: measure the scripted expert, then record and render an episode.
 demo: install
 	$(BIN)/cosurgeon expert evaluate --episodes 20
 	$(BIN)/cosurgeon render --target far --obstacle physical --out out/episode.mp4

@@ -189,3 +189,15 @@ def test_a_person_goes_through_the_same_runner(tmp_path: Path) -> None:
     # A simulated study cannot reuse a person's database under another design.
     with pytest.raises(StudyDBError):
         run_study(db, get_protocol("simulation"), 1, seed=1, make_agent=agent, config=CFG)
+
+
+def test_person_study_cli_checks_its_arguments(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from cosurgeon.cli.main import main
+
+    db = str(tmp_path / "p.db")
+    base = ["study", "run", "--protocol", "dvrk", "--db", db]
+    assert main([*base, "--operator", "keyboard"]) == 2  # no --participant
+    assert main([*base, "--participant", "3"]) == 2  # --participant with simulated participants
+    monkeypatch.delenv("DISPLAY", raising=False)
+    assert main([*base, "--operator", "keyboard", "--participant", "3"]) == 2  # no display for the viewer
+    assert not (tmp_path / "p.db").exists() or study_status(tmp_path / "p.db")["trials_completed"] == 0

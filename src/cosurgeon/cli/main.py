@@ -793,10 +793,29 @@ def demos_info(path: Path) -> None:
 @click.option("--timesteps", type=click.IntRange(min=1), default=None, help="Override the GAIL training budget.")
 @click.option("--quick", is_flag=True, help="A tiny budget for CI smoke runs (the agent will not be good).")
 @click.option("--resume", is_flag=True, help="Continue from the checkpoint in --out (GAIL family).")
-def train(algo: str, demos_path: Path, out: Path, seed: int, timesteps: int | None, quick: bool, resume: bool) -> None:
+@click.option(
+    "--set",
+    "overrides",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Override a GAILConfig field (GAIL family), e.g. --set tgail_rule=prioritised; repeatable.",
+)
+def train(
+    algo: str,
+    demos_path: Path,
+    out: Path,
+    seed: int,
+    timesteps: int | None,
+    quick: bool,
+    resume: bool,
+    overrides: tuple[str, ...],
+) -> None:
     """Train a learner from demonstrations, with periodic evaluation and checkpoints."""
     from cosurgeon.data.demos import load_demos
 
+    if algo == "maxent-irl" and overrides:
+        raise click.BadParameter("--set applies to the GAIL family only", param_hint="--set")
+    cfg_g = None if algo == "maxent-irl" else _gail_config(algo, quick, timesteps, overrides)  # checked first
     trajs = load_demos(demos_path)
     env_kwargs = _demo_env(demos_path)
     if algo == "maxent-irl":
@@ -813,16 +832,19 @@ def train(algo: str, demos_path: Path, out: Path, seed: int, timesteps: int | No
         return
     from cosurgeon.agents.gail import train_gail
 
-    cfg_g = _gail_config(algo, quick, timesteps)
+    assert cfg_g is not None
     train_gail(trajs, cfg_g, seed, out, env_kwargs=env_kwargs, resume=resume, progress=True)
-    last = json.loads((out / "checkpoint.json").read_text())["curve"][-1]
+    meta = json.loads((out / "checkpoint.json").read_text())
+    last = meta["curve"][-1]
     click.echo(
-        f"trained {algo}: random-start success {last['success_random']:.2f}, demo-start success "
-        f"{last['success_demo_start']:.2f}; checkpoint in {out}"
+        f"trained {algo}: random-start success {last['success_random']:.2f} at the end, best "
+        f"{meta['best_score']:.2f} (kept); demo-start success {last['success_demo_start']:.2f}; checkpoint in {out}"
     )
 
 
-def _gail_config(algo: str, quick: bool, timesteps: int | None) -> Any:
+def _gail_config(algo: str, quick: bool, timesteps: int | None, overrides: tuple[str, ...] = ()) -> Any:
+    import dataclasses
+
     from cosurgeon.agents.gail import GAILConfig
 
     cfg = GAILConfig(variant=algo)
@@ -832,14 +854,38 @@ def _gail_config(algo: str, quick: bool, timesteps: int | None) -> Any:
         )
     if timesteps is not None:
         cfg.total_timesteps = timesteps
+    if overrides:
+        fields = {f.name: f for f in dataclasses.fields(GAILConfig)}
+        values: dict[str, Any] = {}
+        for item in overrides:
+            key, sep, raw = item.partition("=")
+            if not sep or key not in fields or key == "variant":
+                raise click.BadParameter(
+                    f"{item!r}: expected KEY=VALUE with KEY a GAILConfig field ({', '.join(sorted(fields))})",
+                    param_hint="--set",
+                )
+            current = getattr(cfg, key)
+            try:
+                if isinstance(current, bool):
+                    if raw.lower() not in ("true", "false", "1", "0"):
+                        raise ValueError(raw)
+                    values[key] = raw.lower() in ("true", "1")
+                elif isinstance(current, tuple):
+                    values[key] = tuple(type(current[0])(v) for v in raw.split(","))
+                else:
+                    values[key] = type(current)(raw)
+            except ValueError:
+                raise click.BadParameter(
+                    f"{item!r}: {raw!r} is not a valid {type(current).__name__}", param_hint="--set"
+                ) from None
+        cfg = dataclasses.replace(cfg, **values)
     return cfg
 
 
 def _demo_env(demos_path: Path) -> dict[str, Any]:
-    from cosurgeon.data.demos import _read_sidecar
+    from cosurgeon.data.demos import demos_env_kwargs
 
-    meta = _read_sidecar(Path(demos_path))["config"]
-    return {"target": meta["target"], "obstacle": meta["obstacle"]}
+    return demos_env_kwargs(demos_path)
 
 
 @app.command()
@@ -898,46 +944,25 @@ def evaluate() -> None:
     help="Directory for the figure and the JSON.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@click.option(
+    "--workers", type=click.IntRange(min=1), default=2, show_default=True, help="Processes sharing the starts."
+)
 def evaluate_generalization_cmd(
-    agents: str, n_starts: int, seed: int, demos_path: Path | None, out: Path, as_json: bool
+    agents: str, n_starts: int, seed: int, demos_path: Path | None, out: Path, as_json: bool, workers: int
 ) -> None:
     """Fig. 4: successes of each agent from a fixed, seeded set of start states."""
-    from cosurgeon.agents import load_policy
-    from cosurgeon.agents.evaluation import evaluate_generalization, generalization_starts, plot_generalization
-    from cosurgeon.data.demos import load_demos
-    from cosurgeon.provenance import run_record, write_json
-    from cosurgeon.sim.scene import SceneLayout, peg_positions
-
     names = [a.strip() for a in agents.split(",") if a.strip()]
     if not names:
         raise CosurgeonError("--agents is empty; pass e.g. --agents tgail,gail or a checkpoint path")
-    policies = {n: load_policy(n) for n in names}
-    env_kwargs = _demo_env(demos_path) if demos_path else {"target": "far", "obstacle": "none"}
-    starts = generalization_starts(n_starts, seed, **env_kwargs)
-    results = evaluate_generalization(policies, starts, progress=not as_json, **env_kwargs)
-    paths = [t.observations[:, :3] for t in load_demos(demos_path)] if demos_path else []
-    layout = SceneLayout()
-    goal = layout.far_peg if env_kwargs["target"] == "far" else layout.close_peg
-    figs = plot_generalization(
-        results, starts, paths, peg_positions(layout), goal, layout.start_peg, out / "generalization"
-    )
-    record = run_record(
-        "evaluate generalization",
-        {"agents": names, "n_starts": n_starts, **env_kwargs},
-        seed,
-        agents={n: {k: v for k, v in r.items() if k != "success"} for n, r in results.items()},
-        figures=[str(f) for f in figs],
-    )
-    write_json(
-        out / "generalization.json",
-        {**record, "starts": starts, "success": {n: r["success"] for n, r in results.items()}},
-    )
+    from cosurgeon.agents.evaluation import write_generalization
+
+    record = write_generalization(names, n_starts, seed, demos_path, out, workers, progress=not as_json)
     if as_json:
         _emit_json(record)
         return
-    for n, r in results.items():
+    for n, r in record["agents"].items():
         click.echo(f"{n:24s} {r['successes']:5d}/{r['n']} successful starts")
-    click.echo(f"wrote {', '.join(str(f) for f in figs)} and {out / 'generalization.json'}")
+    click.echo(f"wrote {', '.join(record['figures'])} and {out / 'generalization.json'}")
 
 
 @app.command()
@@ -961,6 +986,49 @@ def stats(csv_path: Path, dv: str, within: str, subject: str, control: str | Non
         click.echo(f"  {name:12s} n={d['n']:3d}  mean {d['mean']:.4g}  SD {d['sd']:.4g}")
     for note in result.get("notes", []):
         click.echo(f"  note: {note}")
+
+
+@app.command()
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("out/reproduce"),
+    show_default=True,
+    help="Output directory; running the same command again resumes.",
+)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--retrain", is_flag=True, help="Train the four learners from scratch instead of the shipped agents.")
+@click.option("--quick", is_flag=True, help="A small budget for CI (40 starts, 3 participants per study).")
+@click.option("--n-starts", type=click.IntRange(min=1), default=None, help="Generalisation-test starts [1000].")
+@click.option("--sim-participants", type=click.IntRange(min=1), default=None, help="Simulation study [8].")
+@click.option("--dvrk-participants", type=click.IntRange(min=1), default=None, help="dVRK study [20].")
+@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True, help="Processes.")
+def reproduce(
+    out: Path,
+    seed: int,
+    retrain: bool,
+    quick: bool,
+    n_starts: int | None,
+    sim_participants: int | None,
+    dvrk_participants: int | None,
+    workers: int,
+) -> None:
+    """The paper end to end: demonstrations, agents, generalisation test, both studies and the report."""
+    from cosurgeon.reproduce import ReproduceConfig
+    from cosurgeon.reproduce import reproduce as run
+
+    overrides: dict[str, Any] = {"seed": seed, "retrain": retrain, "workers": workers}
+    for key, value in (
+        ("n_starts", n_starts),
+        ("sim_participants", sim_participants),
+        ("dvrk_participants", dvrk_participants),
+    ):
+        if value is not None:
+            overrides[key] = value
+    cfg = ReproduceConfig.quick_budget(**overrides) if quick else ReproduceConfig(**overrides)
+    record = run(out, cfg, say=click.echo)
+    total = sum(record["seconds"].values())
+    click.echo(f"done in {total / 60:.1f} min; report: {record['report']}")
 
 
 def main(argv: list[str] | None = None) -> int:

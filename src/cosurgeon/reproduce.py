@@ -1,0 +1,360 @@
+"""``cosurgeon reproduce``: the paper's pipeline from demonstrations to the study report, in one command.
+
+Steps (each writes under ``out``; a rerun of the same command resumes: finished steps are reused, the studies
+continue from their first unfinished trial):
+
+1. ``demos/``: record the 10 scripted-expert demonstrations (far peg, no obstacle, one shared start);
+2. ``agents/``: train EG MaxEnt IRL, GAIL, Random GAIL and tGAIL on them (``--retrain``), or use the agents shipped
+   in the package (the default);
+3. ``generalization/``: the generalisation test (Fig. 4) over ``n_starts`` seeded starts, for the four agents and the
+   scripted expert as a reference;
+4. ``study-simulation.db``: the simulation study (II-C) with simulated participants and the EG MaxEnt IRL agent, as
+   in the paper;
+5. ``study-dvrk.db``: the dVRK study (III-A) with simulated participants and the tGAIL agent, as in the paper;
+6. ``report/``: one report per study (:func:`~cosurgeon.study.report.write_report`) and ``report/index.html``, which
+   puts our simulated results beside the paper's published human results (:data:`PAPER`), labelled as such.
+
+Every number comes from the simulation; :data:`PAPER` is only shown next to it.
+"""
+
+from __future__ import annotations
+
+import base64
+import dataclasses
+import functools
+import html
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cosurgeon.errors import ConfigError, CosurgeonError
+
+__all__ = ["PAPER", "ReproduceConfig", "reproduce"]
+
+#: The paper's published results (human participants), shown beside ours and never used to compute anything.
+PAPER: dict[str, Any] = {
+    "source": "Shared control in surgery (the paper in shared/paper): section II-B, III-B and the abstract",
+    "generalization": {"n": 1000, "successes": {"maxent-irl": 117, "gail": 452, "tgail": 508}},
+    "simulation_study": {
+        "participants": 8,
+        "note": "completion time: SUP faster than FC (p = 0.055), similar to SEG-S (p = 0.118); the paper gives "
+        "SEG-S 289.2 +/- 93.6 s and FC 305.9 +/- 92.7 s (printed as (sigma, mu), read here as mean +/- SD)",
+        "completion_time_s": {"seg-s": [289.2, 93.6], "fc": [305.9, 92.7]},
+        "success_rate_percent": {"sup": [69.4, 15.5], "seg-s": [74.1, 20.3], "fc": [59.7, 28.3]},
+    },
+    "dvrk_study": {
+        "participants": 20,
+        "completion_time_s": {"sup": [62.9, 13.8], "seg-a": [78.9, 19.3], "fc": [92.1, 26.0]},
+        "human_input": {"sup": [0.047, 0.029], "seg-a": [0.084, 0.037], "fc": [0.105, 0.033]},
+        "reduction_vs_fc_percent": {"completion_time": 31.7, "human_input": 60.5},
+        "note": "SEG-A succeeded in 85% of far-with-obstacle trials, the other conditions near 100%",
+    },
+}
+
+_LEARNERS = ("maxent-irl", "gail", "random-gail", "tgail")
+
+
+@dataclass
+class ReproduceConfig:
+    """Settings of :func:`reproduce`. The defaults are the paper's study sizes, sized to run in about 15 minutes on
+    2 CPU cores with the shipped agents."""
+
+    seed: int = 0
+    """Seeds the demonstrations, the training, the start set and both studies."""
+    retrain: bool = False
+    """Train the four learners from the recorded demonstrations instead of using the shipped agents."""
+    quick: bool = False
+    """A small budget for CI (a few starts and participants; tiny training budgets with ``retrain``)."""
+    n_demos: int = 10
+    n_starts: int = 1000
+    """Starts of the generalisation test."""
+    sim_participants: int = 8
+    dvrk_participants: int = 20
+    sim_agent: str = "maxent-irl"
+    """Agent of the simulation study (the paper used EG MaxEnt IRL)."""
+    dvrk_agent: str = "tgail"
+    """Agent of the dVRK study (the paper used tGAIL)."""
+    time_limit: float = 120.0
+    """Per trial [s]."""
+    workers: int = 2
+    """Processes for the generalisation test and the studies."""
+
+    def __post_init__(self) -> None:
+        for name in ("n_demos", "n_starts", "sim_participants", "dvrk_participants", "workers"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be at least 1")
+        for name in ("sim_agent", "dvrk_agent"):
+            if getattr(self, name) not in (*_LEARNERS, "expert"):
+                raise ConfigError(f"{name} must be one of {', '.join((*_LEARNERS, 'expert'))}")
+
+    @classmethod
+    def quick_budget(cls, **overrides: Any) -> ReproduceConfig:
+        """The ``--quick`` settings: 40 starts, 3 participants per study, 60 s trials."""
+        base: dict[str, Any] = {
+            "quick": True,
+            "n_starts": 40,
+            "sim_participants": 3,
+            "dvrk_participants": 3,
+            "time_limit": 60.0,
+        }
+        base.update(overrides)
+        return cls(**base)
+
+
+def _b64(path: Path) -> str:
+    return base64.b64encode(path.read_bytes()).decode()
+
+
+def _agents(out: Path, cfg: ReproduceConfig, demos: Path, say: Callable[[str], None]) -> dict[str, str]:
+    """name -> agent spec (a shipped name or a checkpoint directory)."""
+    from cosurgeon.agents.registry import load_policy, resolve_agent
+
+    if not cfg.retrain:
+        for name in _LEARNERS:
+            resolve_agent(name)  # a build without shipped agents says so, and how to train them
+            load_policy(name)
+        say("using the shipped agents: " + ", ".join(_LEARNERS))
+        return {n: n for n in _LEARNERS}
+    from cosurgeon.agents.gail import GAILConfig, train_gail
+    from cosurgeon.agents.maxent_irl import MaxEntIRLConfig, train_maxent_irl
+    from cosurgeon.data.demos import demos_env_kwargs, load_demos
+
+    trajs = load_demos(demos)
+    env_kwargs = demos_env_kwargs(demos)
+    specs: dict[str, str] = {}
+    for name in _LEARNERS:
+        ck = out / "agents" / name
+        specs[name] = str(ck)
+        meta = ck / "checkpoint.json"
+        if meta.is_file() and json.loads(meta.read_text()).get("final", name == "maxent-irl"):
+            say(f"{name}: reusing {ck}")
+            continue
+        say(f"training {name} -> {ck}")
+        if name == "maxent-irl":
+            train_maxent_irl(trajs, MaxEntIRLConfig(), cfg.seed).save(ck)
+            continue
+        gcfg = GAILConfig(variant=name)
+        if cfg.quick:
+            gcfg = GAILConfig(
+                variant=name,
+                total_timesteps=2 * gcfg.n_envs * gcfg.n_steps,
+                eval_every=2,
+                eval_episodes=2,
+                bc_epochs=5,
+            )
+        train_gail(trajs, gcfg, cfg.seed, ck, env_kwargs=env_kwargs, resume=True, progress=True)
+    return specs
+
+
+def _generalization(
+    out: Path, cfg: ReproduceConfig, demos: Path, specs: dict[str, str], say: Callable[[str], None]
+) -> dict[str, Any]:
+    from cosurgeon.agents.evaluation import write_generalization
+
+    gdir = out / "generalization"
+    names = ["expert", *specs.values()]
+    done = gdir / "generalization.json"
+    if done.is_file():
+        rec = json.loads(done.read_text())
+        same = rec.get("config", {}).get("agents") == names and rec["config"].get("n_starts") == cfg.n_starts
+        if same and rec.get("seed") == cfg.seed:
+            say(f"reusing {done}")
+            return dict(rec)
+    record = write_generalization(names, cfg.n_starts, cfg.seed, demos, gdir, cfg.workers, progress=True)
+    for n, r in record["agents"].items():
+        say(f"{n}: {r['successes']}/{r['n']} successful starts")
+    return record
+
+
+def _study(
+    db: Path, protocol: str, participants: int, agent_spec: str, cfg: ReproduceConfig, say: Callable[[str], None]
+) -> dict[str, Any]:
+    from cosurgeon.agents.registry import shared_control_agent
+    from cosurgeon.control.shared import SharedControlConfig
+    from cosurgeon.study.protocol import get_protocol
+    from cosurgeon.study.runner import run_study
+
+    sc = SharedControlConfig(time_limit=cfg.time_limit)
+    make = functools.partial(shared_control_agent, agent_spec)
+    make(sc)
+    status = run_study(
+        db,
+        get_protocol(protocol),
+        participants,
+        cfg.seed,
+        make,
+        sc,
+        agent_name=agent_spec,
+        progress=True,
+        workers=cfg.workers,
+    )
+    say(f"{status['trials_completed']}/{status['trials_expected']} trials in {db}")
+    return status
+
+
+def reproduce(out: Path, cfg: ReproduceConfig, say: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run the whole pipeline into ``out`` (see the module docstring); returns the run record.
+
+    Args:
+        out: output directory; rerunning with the same settings resumes.
+        cfg: settings.
+        say: where progress lines go.
+
+    Returns:
+        The record written to ``out/reproduce.json``: config, seed, versions, per-step seconds, the generalisation
+        counts, the study statuses and the report paths.
+    """
+    from cosurgeon.data.demos import load_demos, record_demos
+    from cosurgeon.provenance import run_record, write_json
+    from cosurgeon.study.report import write_report
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    previous = out / "reproduce.json"
+    if previous.is_file():
+        old = json.loads(previous.read_text()).get("config", {})
+        mine = dataclasses.asdict(cfg)
+        changed = sorted(k for k in ("seed", "retrain", "quick", "n_demos") if k in old and old[k] != mine[k])
+        if changed:
+            raise CosurgeonError(
+                f"{out} holds a reproduce run with other settings ({', '.join(changed)}); pass another --out or "
+                "the same settings"
+            )
+    seconds: dict[str, float] = {}
+    steps = 6
+
+    def step(k: int, name: str) -> float:
+        say(f"[{k}/{steps}] {name}")
+        return time.perf_counter()
+
+    t = step(1, "demonstrations")
+    demos = out / "demos"
+    if (demos / "demos.json").is_file():
+        trajs = load_demos(demos)  # a corrupt set fails here with the loader's message
+        say(f"reusing {len(trajs)} demonstrations in {demos}")
+    else:
+        record_demos(demos, cfg.n_demos, "far", "none", cfg.seed, progress=True)
+        say(f"recorded {cfg.n_demos} demonstrations to {demos}")
+    seconds["demos"] = time.perf_counter() - t
+
+    t = step(2, "agents")
+    specs = _agents(out, cfg, demos, say)
+    seconds["agents"] = time.perf_counter() - t
+
+    t = step(3, f"generalisation test ({cfg.n_starts} starts)")
+    gen = _generalization(out, cfg, demos, specs, say)
+    seconds["generalization"] = time.perf_counter() - t
+
+    t = step(4, f"simulation study ({cfg.sim_participants} simulated participants, agent {cfg.sim_agent})")
+    sim_db = out / "study-simulation.db"
+    sim = _study(sim_db, "simulation", cfg.sim_participants, specs.get(cfg.sim_agent, cfg.sim_agent), cfg, say)
+    seconds["study_simulation"] = time.perf_counter() - t
+
+    t = step(5, f"dVRK study ({cfg.dvrk_participants} simulated participants, agent {cfg.dvrk_agent})")
+    dvrk_db = out / "study-dvrk.db"
+    dvrk = _study(dvrk_db, "dvrk", cfg.dvrk_participants, specs.get(cfg.dvrk_agent, cfg.dvrk_agent), cfg, say)
+    seconds["study_dvrk"] = time.perf_counter() - t
+
+    t = step(6, "report")
+    rdir = out / "report"
+    reports = {
+        "simulation": write_report(sim_db, rdir / "simulation"),
+        "dvrk": write_report(dvrk_db, rdir / "dvrk"),
+    }
+    seconds["report"] = time.perf_counter() - t
+    record = run_record(
+        "reproduce",
+        dataclasses.asdict(cfg),
+        cfg.seed,
+        seconds=seconds,
+        agents=specs,
+        generalization={n: {"successes": r["successes"], "n": r["n"]} for n, r in gen["agents"].items()},
+        studies={"simulation": sim, "dvrk": dvrk},
+        paper=PAPER,
+    )
+    index = rdir / "index.html"
+    index.write_text(_index_html(record, gen, reports, out))
+    record["report"] = str(index)
+    write_json(previous, record)
+    return record
+
+
+def _mean_sd(table: list[dict[str, Any]], dv: str, mode: str) -> str:
+    scale = 100.0 if dv == "success" else 1.0  # success: the per-participant rate, shown in percent
+    for row in table:
+        if row.get("dv") == dv and row.get("mode") == mode:
+            return f"{scale * row['mean']:.3g} &plusmn; {scale * row['sd']:.2g}"
+    return "&ndash;"
+
+
+def _paper_cell(values: dict[str, list[float]] | None, mode: str) -> str:
+    if not values or mode not in values:
+        return "&ndash;"
+    m, sd = values[mode]
+    return f"{m:g} &plusmn; {sd:g}"
+
+
+def _index_html(record: dict[str, Any], gen: dict[str, Any], reports: dict[str, dict[str, Any]], out: Path) -> str:
+    esc = html.escape
+    fig = out / "generalization" / "generalization.png"
+    gen_rows = []
+    for name, r in gen["agents"].items():
+        short = Path(name).name if "/" in name else name
+        paper = PAPER["generalization"]["successes"].get(short)
+        gen_rows.append(
+            f"<tr><td>{esc(short)}</td><td>{r['successes']} / {r['n']}</td>"
+            f"<td>{'&ndash;' if paper is None else f'{paper} / 1000'}</td></tr>"
+        )
+    blocks = []
+    for study, key, dvs in (
+        ("simulation", "simulation_study", ("completion_time", "success")),
+        ("dvrk", "dvrk_study", ("completion_time", "human_input", "success")),
+    ):
+        rep = reports[study]
+        table = rep["table"]
+        order = ("sup", "seg-s", "seg-a", "fc")
+        modes = sorted({row["mode"] for row in table if "mode" in row}, key=order.index)
+        paper = PAPER[key]
+        rows = []
+        for dv in dvs:
+            ref = paper.get({"completion_time": "completion_time_s", "success": "success_rate_percent"}.get(dv, dv))
+            label = "success rate [%]" if dv == "success" else dv.replace("_", " ")
+            for m in modes:
+                rows.append(
+                    f"<tr><td>{esc(label)}</td><td>{m.upper()}</td><td>{_mean_sd(table, dv, m)}</td>"
+                    f"<td>{_paper_cell(ref, m)}</td></tr>"
+                )
+        blocks.append(
+            f"<h2>{esc(study)} study: {rep['participants']} simulated participants</h2>"
+            f"<p><a href='{study}/report.html'>full report</a> (figures, tests, per-condition results)</p>"
+            f"<img src='data:image/png;base64,{_b64(out / 'report' / study / 'modes.png')}' style='max-width:100%'>"
+            "<table><tr><th>measure</th><th>mode</th><th>ours (simulated operators), mean &plusmn; SD</th>"
+            f"<th>paper (human participants, n = {paper['participants']})</th></tr>{''.join(rows)}</table>"
+            f"<p class='note'>Paper: {esc(str(paper.get('note', '')))}</p>"
+        )
+    cfg = record["config"]
+    agents_used = "retrained agents" if cfg["retrain"] else "shipped agents"
+    budget = "; quick budget" if cfg["quick"] else ""
+    timing = json.dumps({k: round(v, 1) for k, v in record["seconds"].items()})
+    return f"""<!doctype html>
+<html><head><meta charset="utf-8"><title>cosurgeon reproduce</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}}
+table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left}}
+.note{{color:#555;font-size:90%}}.warn{{background:#fff4d6;padding:8px;border-left:4px solid #e0a800}}</style>
+</head><body>
+<h1>cosurgeon reproduce</h1>
+<p class="warn">Our results come from <b>simulated operators</b> in a MuJoCo simulation of the dVRK PSM. The paper's
+columns are <b>human data from the paper</b>, shown for comparison only; nothing here was fitted to them.</p>
+<p>seed {cfg["seed"]}; {agents_used}{budget}; generated {esc(record["created_utc"])};
+time per step [s]: {esc(timing)}</p>
+<h2>Generalisation test (Fig. 4)</h2>
+<img src="data:image/png;base64,{_b64(fig)}" style="max-width:100%">
+<table><tr><th>agent</th><th>ours: successful starts</th><th>paper</th></tr>{"".join(gen_rows)}</table>
+{"".join(blocks)}
+<h2>Software</h2><pre>{esc(json.dumps(record["versions"], indent=1))}</pre>
+<h2>Configuration</h2><pre>{esc(json.dumps(cfg, indent=1))}</pre>
+</body></html>
+"""

@@ -1,0 +1,50 @@
+"""`cosurgeon reproduce --quick` runs the whole pipeline with the shipped agents and resumes without redoing work."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from cosurgeon.reproduce import ReproduceConfig
+from cosurgeon.study.runner import study_status
+
+
+def test_quick_reproduce_end_to_end_and_resume(tmp_path: Path) -> None:
+    out = tmp_path / "rep"
+    cmd = [sys.executable, "-m", "cosurgeon.cli.main", "reproduce", "--quick", "--out", str(out), "--workers", "1"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "report:" in done.stdout
+    rec = json.loads((out / "reproduce.json").read_text())
+    assert rec["config"]["quick"] and rec["seed"] == 0 and "mujoco" in rec["versions"]
+    assert set(rec["generalization"]) == {"expert", "maxent-irl", "gail", "random-gail", "tgail"}
+    assert rec["generalization"]["expert"]["successes"] == rec["generalization"]["expert"]["n"] == 40
+    for db in ("study-simulation.db", "study-dvrk.db"):
+        assert study_status(out / db)["complete"]
+    index = (out / "report" / "index.html").read_text()
+    assert "human data from the paper" in index and "simulated operators" in index
+    for study in ("simulation", "dvrk"):
+        assert (out / "report" / study / "report.html").is_file()
+        assert (out / "report" / study / "modes.png").stat().st_size > 10_000
+    # Run again: every step is reused (the studies are complete), nothing is duplicated.
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert "reusing" in again.stdout
+    assert study_status(out / "study-dvrk.db")["trials_completed"] == rec["studies"]["dvrk"]["trials_completed"]
+    # Another seed into the same directory is refused with one line.
+    bad = subprocess.run([*cmd, "--seed", "1"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "other settings" in bad.stderr
+
+
+def test_config_is_checked() -> None:
+    from cosurgeon.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="n_starts"):
+        ReproduceConfig(n_starts=0)
+    with pytest.raises(ConfigError, match="dvrk_agent"):
+        ReproduceConfig(dvrk_agent="ppo")
+    assert ReproduceConfig.quick_budget().n_starts == 40
