@@ -9,13 +9,16 @@ C=".venv/bin/cosurgeon"
 DEST="src/cosurgeon/agents/pretrained"
 mkdir -p "$W"
 [ -f "$W/demos/demos.json" ] || $C demos record --n 10 --out "$W/demos" --seed 0
+[ -f "$W/demos-close/demos.json" ] || $C demos record --n 10 --target close --out "$W/demos-close" --seed 0
 $C train maxent-irl --demos "$W/demos" --out "$W/maxent-irl" --seed 0
 # The three GAIL variants share the 2 cores; each is well under its 20-minute budget even so.
 for a in gail random-gail tgail; do
   $C train "$a" --demos "$W/demos" --out "$W/$a" --seed 0 --resume > "$W/$a.log" 2>&1 &
 done
 wait
-for a in maxent-irl gail random-gail tgail; do
+# tGAIL for the close peg, which the dVRK study's close-peg trials use.
+$C train tgail --demos "$W/demos-close" --out "$W/tgail-close" --seed 0 --resume > "$W/tgail-close.log" 2>&1
+for a in maxent-irl gail random-gail tgail tgail-close; do
   mkdir -p "$DEST/$a"
   for f in checkpoint.json normalizer.json policy.zip policy.npz; do
     [ -f "$W/$a/$f" ] && cp "$W/$a/$f" "$DEST/$a/"
@@ -35,8 +38,11 @@ for d in sorted(Path(sys.argv[1]).iterdir()):
         "Trained by the project's own command (scripts/train-shipped-agents.sh), on the 2-core development machine:",
         "",
         "```bash",
-        "cosurgeon demos record --n 10 --out DEMOS --seed 0",
-        "cosurgeon " + " ".join(a if "/" not in a else ("DEMOS" if a.endswith("demos") else "OUT") for a in m["argv"]),
+        "cosurgeon demos record --n 10 --out DEMOS --seed 0"
+        + (" --target close" if d.name.endswith("-close") else ""),
+        "cosurgeon " + " ".join(
+            {"--demos": "DEMOS", "--out": "OUT"}.get(prev, a) for prev, a in zip(["", *m["argv"]], m["argv"])
+        ),
         "```",
         "",
         f"- seed: {m['seed']}; created {m['created_utc']}; training time {secs:.0f} s",

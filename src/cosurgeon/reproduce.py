@@ -4,13 +4,14 @@ Steps (each writes under ``out``; a rerun of the same command resumes: finished 
 continue from their first unfinished trial):
 
 1. ``demos/``: record the 10 scripted-expert demonstrations (far peg, no obstacle, one shared start);
-2. ``agents/``: train EG MaxEnt IRL, GAIL, Random GAIL and tGAIL on them (``--retrain``), or use the agents shipped
-   in the package (the default);
+2. ``agents/``: train EG MaxEnt IRL, GAIL, Random GAIL and tGAIL on them, and tGAIL once more on 10 demonstrations
+   to the close peg (``--retrain``), or use the agents shipped in the package (the default);
 3. ``generalization/``: the generalisation test (Fig. 4) over ``n_starts`` seeded starts, for the four agents and the
    scripted expert as a reference;
 4. ``study-simulation.db``: the simulation study (II-C) with simulated participants and the EG MaxEnt IRL agent, as
    in the paper;
-5. ``study-dvrk.db``: the dVRK study (III-A) with simulated participants and the tGAIL agent, as in the paper;
+5. ``study-dvrk.db``: the dVRK study (III-A) with simulated participants and the tGAIL agent, as in the paper; its
+   close-peg trials go to the close-peg tGAIL (:class:`~cosurgeon.agents.registry.GoalDispatchPolicy`);
 6. ``report/``: one report per study (:func:`~cosurgeon.study.report.write_report`) and ``report/index.html``, which
    puts our simulated results beside the paper's published human results (:data:`PAPER`), labelled as such.
 
@@ -109,43 +110,61 @@ def _b64(path: Path) -> str:
 
 
 def _agents(out: Path, cfg: ReproduceConfig, demos: Path, say: Callable[[str], None]) -> dict[str, str]:
-    """name -> agent spec (a shipped name or a checkpoint directory)."""
+    """name -> agent spec (a shipped name or a checkpoint directory), for the four learners and ``tgail-close``."""
     from cosurgeon.agents.registry import load_policy, resolve_agent
 
+    names = (*_LEARNERS, "tgail-close")
     if not cfg.retrain:
-        for name in _LEARNERS:
+        for name in names:
             resolve_agent(name)  # a build without shipped agents says so, and how to train them
             load_policy(name)
-        say("using the shipped agents: " + ", ".join(_LEARNERS))
-        return {n: n for n in _LEARNERS}
-    from cosurgeon.agents.gail import GAILConfig, train_gail
+        say("using the shipped agents: " + ", ".join(names))
+        return {n: n for n in names}
+    from cosurgeon.agents.gail import GAILConfig, train_gail_job
     from cosurgeon.agents.maxent_irl import MaxEntIRLConfig, train_maxent_irl
-    from cosurgeon.data.demos import demos_env_kwargs, load_demos
+    from cosurgeon.data.demos import demos_env_kwargs, load_demos, record_demos
 
-    trajs = load_demos(demos)
-    env_kwargs = demos_env_kwargs(demos)
+    close_demos = out / "demos-close"
+    if not (close_demos / "demos.json").is_file():
+        record_demos(close_demos, cfg.n_demos, "close", "none", cfg.seed, progress=True)
     specs: dict[str, str] = {}
-    for name in _LEARNERS:
+    jobs: list[tuple[str, Any, GAILConfig, Path, dict[str, Any]]] = []
+    for name in names:
         ck = out / "agents" / name
         specs[name] = str(ck)
         meta = ck / "checkpoint.json"
         if meta.is_file() and json.loads(meta.read_text()).get("final", name == "maxent-irl"):
             say(f"{name}: reusing {ck}")
             continue
-        say(f"training {name} -> {ck}")
+        source = close_demos if name.endswith("-close") else demos
+        trajs = load_demos(source)
         if name == "maxent-irl":
+            say(f"training {name} on {source} -> {ck}")
             train_maxent_irl(trajs, MaxEntIRLConfig(), cfg.seed).save(ck)
             continue
-        gcfg = GAILConfig(variant=name)
+        variant = name.removesuffix("-close")
+        gcfg = GAILConfig(variant=variant)
         if cfg.quick:
             gcfg = GAILConfig(
-                variant=name,
+                variant=variant,
                 total_timesteps=2 * gcfg.n_envs * gcfg.n_steps,
                 eval_every=2,
                 eval_episodes=2,
                 bc_epochs=5,
             )
-        train_gail(trajs, gcfg, cfg.seed, ck, env_kwargs=env_kwargs, resume=True, progress=True)
+        jobs.append((name, trajs, gcfg, ck, demos_env_kwargs(source)))
+    if jobs:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        say(f"training {', '.join(j[0] for j in jobs)} in {cfg.workers} processes (checkpoints in {out / 'agents'})")
+        with ProcessPoolExecutor(max_workers=cfg.workers, mp_context=mp.get_context("spawn")) as pool:
+            futures = [
+                (name, pool.submit(train_gail_job, trajs, gcfg, cfg.seed, ck, env))
+                for name, trajs, gcfg, ck, env in jobs
+            ]
+            for name, fut in futures:
+                say(f"{name}: trained, kept policy's evaluation success {fut.result():.2f}")
     return specs
 
 
@@ -155,7 +174,7 @@ def _generalization(
     from cosurgeon.agents.evaluation import write_generalization
 
     gdir = out / "generalization"
-    names = ["expert", *specs.values()]
+    names = ["expert", *(specs[n] for n in _LEARNERS)]
     done = gdir / "generalization.json"
     if done.is_file():
         rec = json.loads(done.read_text())
@@ -255,7 +274,11 @@ def reproduce(out: Path, cfg: ReproduceConfig, say: Callable[[str], None] = prin
 
     t = step(5, f"dVRK study ({cfg.dvrk_participants} simulated participants, agent {cfg.dvrk_agent})")
     dvrk_db = out / "study-dvrk.db"
-    dvrk = _study(dvrk_db, "dvrk", cfg.dvrk_participants, specs.get(cfg.dvrk_agent, cfg.dvrk_agent), cfg, say)
+    # The dVRK study has close and far targets: tGAIL there is the far-peg and the close-peg agent together.
+    dvrk_spec = specs.get(cfg.dvrk_agent, cfg.dvrk_agent)
+    if cfg.retrain and cfg.dvrk_agent == "tgail":
+        dvrk_spec = f"{specs['tgail']}+{specs['tgail-close']}"
+    dvrk = _study(dvrk_db, "dvrk", cfg.dvrk_participants, dvrk_spec, cfg, say)
     seconds["study_dvrk"] = time.perf_counter() - t
 
     t = step(6, "report")

@@ -168,3 +168,32 @@ def test_train_set_overrides_are_checked() -> None:
     assert cfg.tgail_rule == "prioritised" and cfg.net_arch == (64, 64) and cfg.select_best is False
     res = CliRunner().invoke(app, ["train", "gail", "--demos", "x", "--out", "y", "--set", "no_such=1"])
     assert res.exit_code == 2 and "GAILConfig field" in res.output
+
+
+def test_compare_trains_the_three_variants_in_parallel_and_plots_fig2(tmp_path: Path) -> None:
+    from cosurgeon.cli.main import main
+
+    demos_dir = tmp_path / "demos"
+    record_demos(demos_dir, n=2, seed=4)
+    out = tmp_path / "fig2"
+    assert main(["compare", "--demos", str(demos_dir), "--out", str(out), "--quick", "--workers", "2"]) == 0
+    for variant in ("gail", "random-gail", "tgail"):
+        meta = json.loads((out / variant / "checkpoint.json").read_text())
+        assert meta["algo"] == variant and meta["final"]
+    assert (out / "training_curves.png").stat().st_size > 5_000 and (out / "training_curves.svg").is_file()
+
+
+def test_numpy_actor_matches_the_sb3_policy_mean() -> None:
+    import torch
+
+    from cosurgeon.agents.registry import load_policy
+
+    policy = load_policy("gail")
+    assert isinstance(policy, GAILPolicy) and policy._layers is not None
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        obs = rng.normal(0, 0.05, 19).astype(np.float32)
+        x = torch.as_tensor(policy.normalizer(obs)[None])
+        with torch.no_grad():
+            ref = policy.model.policy.get_distribution(x).distribution.mean.numpy()[0]
+        np.testing.assert_allclose(policy.act(obs), np.clip(ref, -1, 1), atol=1e-5)

@@ -80,3 +80,10 @@ def test_missing_and_corrupt(tmp_path: Path, demo_dir: Path) -> None:
     (broken / "data" / "main_data.hdf5").write_bytes(b"garbage")
     with pytest.raises(DemoFileError, match="missing or corrupt"):
         load_demos(broken)
+
+
+def test_relative_output_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    record_demos(Path("runs/demos"), n=1, seed=5)
+    assert len(load_demos("runs/demos")) == 1
+    assert not list(Path("runs").glob(".demos-*"))  # the temporary Minari root is gone

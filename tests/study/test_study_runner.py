@@ -201,3 +201,27 @@ def test_person_study_cli_checks_its_arguments(tmp_path: Path, monkeypatch: pyte
     monkeypatch.delenv("DISPLAY", raising=False)
     assert main([*base, "--operator", "keyboard", "--participant", "3"]) == 2  # no display for the viewer
     assert not (tmp_path / "p.db").exists() or study_status(tmp_path / "p.db")["trials_completed"] == 0
+
+
+def test_an_aborted_trial_is_not_stored_and_runs_again(tmp_path: Path) -> None:
+    from cosurgeon.control.shared import run_trial
+    from cosurgeon.errors import CosurgeonError
+    from cosurgeon.operators.simulated import SimulatedSurgeon
+    from cosurgeon.study.runner import run_person
+
+    class Unplugged(SimulatedSurgeon):
+        """A device that stops answering after one second."""
+
+        def read(self, context):  # type: ignore[no-untyped-def]
+            if context.time > 1.0:
+                raise OSError("device unplugged")
+            return super().read(context)
+
+    db = tmp_path / "abort.db"
+    args = dict(participant=1, seed=2, make_agent=agent, config=CFG, run_one=run_trial, device="gamepad")
+    with pytest.raises(CosurgeonError, match="aborted"):
+        run_person(db, get_protocol("dvrk"), make_operator=Unplugged, **args)  # type: ignore[arg-type]
+    assert study_status(db)["trials_completed"] == 0
+    assert list((tmp_path / "abort_logs").glob("p001_t000_aborted_*.parquet"))  # the aborted trial's log is kept
+    done = run_person(db, get_protocol("dvrk"), make_operator=SimulatedSurgeon, **args)  # type: ignore[arg-type]
+    assert done["complete"] and done["trials_completed"] == 13

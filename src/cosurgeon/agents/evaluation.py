@@ -273,7 +273,8 @@ def plot_generalization(
 
 
 def plot_training_curves(curves: dict[str, list[dict[str, Any]]], out: Path, key: str = "success_random") -> list[Path]:
-    """Fig. 2 style: success rate against environment steps, one line per learner; writes ``.png`` and ``.svg``."""
+    """Fig. 2 style: success rate against environment steps, one line per learner, a star at the kept (best) policy;
+    writes ``.png`` and ``.svg``."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
     for name, curve in curves.items():
@@ -281,10 +282,13 @@ def plot_training_curves(curves: dict[str, list[dict[str, Any]]], out: Path, key
             continue
         x = [row["timesteps"] for row in curve]
         y = [row[key] for row in curve]
-        ax.plot(x, y, marker="o", ms=3, lw=1.5, label=name)
+        (line,) = ax.plot(x, y, marker="o", ms=3, lw=1.5, label=name)
+        best = max(range(len(y)), key=lambda i: (y[i], i))  # the kept policy: best, ties to the later one
+        ax.scatter([x[best]], [y[best]], marker="*", s=120, color=line.get_color(), edgecolors="k", zorder=3)
     ax.set_xlabel("environment steps")
     ax.set_ylabel("success rate (random starts)" if key == "success_random" else key)
     ax.set_ylim(-0.03, 1.03)
     ax.grid(alpha=0.3)
+    ax.scatter([], [], marker="*", s=80, color="0.5", edgecolors="k", label="kept policy")
     ax.legend()
     return _save(plt, fig, out)

@@ -17,15 +17,23 @@ demonstrations end in it, and so do the generator's successful episodes. A termi
 ``gamma / (1 - gamma) * r(s_abs)`` on top, which is the discounted value of staying absorbed for ever. Truncated
 episodes bootstrap as usual.
 
+**Inputs and regularisation** (the same for all variants): the policy and ``D`` see the task-frame features of
+:mod:`cosurgeon.agents.features`; ``D`` has a zero-centred gradient penalty; behaviour cloning initialises the policy
+and a few BC steps follow each PPO update; the PPO learning rate decays linearly; the kept agent (``policy.zip``) is
+the evaluated policy with the best random-start success.
+
 **tGAIL (Algorithm 1 of the paper).** There are candidate start points ``phi``. They are states along the expert
 trajectories (every ``traj_stride``-th step; approach states with the block on its peg and transfer states with it
-held) plus a coarse grid of tool-tip starts over the start box. Each candidate ``j`` keeps a running failure-rate
-estimate ``f_j``, an exponential moving average of the outcomes of the episodes that started there:
-``f_j <- (1 - beta) f_j + beta * failed``. An episode counts as failed when it ends without success. Untried
-candidates have ``f_j = 1``. Each iteration picks the worst start point ``phi_i = argmax_j f_j``; ties go to the
-least-tried candidate, then the lowest index. Every episode of that iteration's rollout starts from ``phi_i``, and
-the GAIL update ``min_G max_D V(D, G)`` is made on them. With ``rule="prioritised"``, each episode instead draws its
-start with probability proportional to ``f_j + eps``.
+held) plus a coarse grid of tool poses over the start box: x, y, z points times tool yaws. Each candidate ``j`` keeps a
+running failure-rate estimate ``f_j``, an exponential moving average of the outcomes of the episodes that started
+there: ``f_j <- (1 - beta) f_j + beta * failed``. An episode counts as failed when it ends without success. Untried
+candidates have ``f_j = 1``. Candidates are ranked worst first: highest ``f_j``, then least tried, then lowest index.
+Each iteration the GAIL update ``min_G max_D V(D, G)`` is made on episodes that start from the worst points:
+
+- ``rule="argmax"`` (the paper's rule, literally): every episode of the iteration starts from ``phi_i = argmax_j f_j``;
+- ``rule="argmax-batch"`` (the default): each of the ``n_envs`` parallel environments starts from one of the
+  ``n_envs`` worst candidates (``argmax`` over a vectorised rollout; with one environment it is ``argmax``);
+- ``rule="prioritised"``: each episode draws its start with probability proportional to ``f_j + 0.05``.
 """
 
 from __future__ import annotations
@@ -58,6 +66,7 @@ __all__ = [
     "TransverseStarts",
     "UniformStarts",
     "train_gail",
+    "train_gail_job",
 ]
 
 VARIANTS: tuple[str, ...] = ("gail", "random-gail", "tgail")
@@ -505,6 +514,28 @@ def _vec_reward_wrapper() -> type:
 
 
 # --------------------------------------------------------------------------------------------------- policy
+def _numpy_actor(model: Any) -> list[tuple[str, Any, Any]] | None:
+    """The PPO actor's mean path (policy MLP, then the action layer) as NumPy layers, or None if it has other parts."""
+    torch = _torch()
+    pol = model.policy
+    extractor = getattr(pol, "pi_features_extractor", pol.features_extractor)
+    if type(extractor).__name__ != "FlattenExtractor":
+        return None
+    layers: list[tuple[str, Any, Any]] = []
+    modules = [*pol.mlp_extractor.policy_net, pol.action_net]
+    for m in modules:
+        if isinstance(m, torch.nn.Linear):
+            w, b = (p.detach().double().numpy().copy() for p in (m.weight, m.bias))
+            layers.append(("linear", w, b))
+        elif isinstance(m, torch.nn.Tanh):
+            layers.append(("tanh", None, None))
+        elif isinstance(m, torch.nn.ReLU):
+            layers.append(("relu", None, None))
+        else:
+            return None
+    return layers
+
+
 class GAILPolicy:
     """A trained GAIL-family agent behind the :class:`~cosurgeon.agents.policy.Policy` protocol (deterministic)."""
 
@@ -514,16 +545,28 @@ class GAILPolicy:
     def __init__(self, model: Any, normalizer: ObsNormalizer, name: str = "gail") -> None:
         self.model, self.normalizer, self.name = model, normalizer, name
         self._torch = _torch()
+        self._layers = _numpy_actor(model)
 
     def reset(self) -> None:
         """No per-episode state."""
 
     def act(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
-        """Deterministic action (the policy mean), clipped to [-1, 1]."""
-        x = self.normalizer(obs)[None]
-        with self._torch.no_grad():
-            t = self._torch.as_tensor(x)
-            mean = self.model.policy.get_distribution(t).distribution.mean.numpy()[0]
+        """Deterministic action (the policy mean), clipped to [-1, 1].
+
+        The actor network is evaluated in NumPy from a copy of its weights taken at construction: for one observation
+        that is tens of microseconds, against about a millisecond through PyTorch when other processes share the
+        cores. A policy whose network NumPy cannot mirror falls back to PyTorch.
+        """
+        x = self.normalizer(obs)
+        if self._layers is not None:
+            h = x.astype(np.float64)
+            for kind, w, b in self._layers:
+                h = h @ w.T + b if kind == "linear" else np.tanh(h) if kind == "tanh" else np.maximum(h, 0.0)
+            mean = h
+        else:
+            with self._torch.no_grad():
+                t = self._torch.as_tensor(x[None])
+                mean = self.model.policy.get_distribution(t).distribution.mean.numpy()[0]
         return np.clip(mean, -1.0, 1.0).astype(np.float32)
 
     @classmethod
@@ -818,3 +861,15 @@ def train_gail(
             bar.update(task, completed=iteration)
     rew_env.close()
     return GAILPolicy.load(out)
+
+
+def train_gail_job(
+    trajectories: Sequence[Trajectory], config: GAILConfig, seed: int, out: Path, env_kwargs: dict[str, Any]
+) -> float:
+    """:func:`train_gail` with ``resume=True`` and no progress bar, for a worker process (its result pickles).
+
+    Returns:
+        The kept policy's evaluation success (``best_score`` of ``checkpoint.json``).
+    """
+    train_gail(trajectories, config, seed, out, env_kwargs=env_kwargs, resume=True, progress=False)
+    return float(json.loads((Path(out) / "checkpoint.json").read_text()).get("best_score", math.nan))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import importlib
 import json
 from collections.abc import Callable
@@ -11,10 +12,19 @@ from typing import Any
 from cosurgeon.agents.policy import Policy
 from cosurgeon.errors import CosurgeonError
 
-__all__ = ["PRETRAINED_DIR", "SHIPPED", "load_policy", "resolve_agent", "shared_control_agent"]
+__all__ = [
+    "PRETRAINED_DIR",
+    "SHIPPED",
+    "GoalDispatchPolicy",
+    "load_policy",
+    "resolve_agent",
+    "shared_control_agent",
+]
 
-#: Names of the agents shipped inside the package (``cosurgeon/agents/pretrained/NAME``).
-SHIPPED: tuple[str, ...] = ("maxent-irl", "gail", "random-gail", "tgail")
+#: Names of the agents shipped inside the package (``cosurgeon/agents/pretrained/NAME``). The four learners are
+#: trained for the far peg, as in the paper's generalisation test; ``tgail-close`` is tGAIL trained the same way on
+#: demonstrations to the close peg, for the dVRK study's close-peg trials.
+SHIPPED: tuple[str, ...] = ("maxent-irl", "gail", "random-gail", "tgail", "tgail-close")
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
 
 
@@ -46,7 +56,7 @@ def resolve_agent(path_or_name: str | Path) -> Path:
         if not (p / "checkpoint.json").is_file():
             raise CosurgeonError(
                 f"the shipped agent {path_or_name!r} is not in this build; train it with "
-                f"`cosurgeon train {path_or_name} --demos DEMOS --out DIR` and pass DIR"
+                f"`cosurgeon train {str(path_or_name).removesuffix('-close')} --demos DEMOS --out DIR` and pass DIR"
             )
     return p
 
@@ -83,14 +93,79 @@ def load_policy(path_or_name: str | Path) -> Policy:
     return loader(p)
 
 
+class GoalDispatchPolicy:
+    """Several agents, each trained for one goal peg, behind one Policy: each observation goes to the agent whose
+    training goal is nearest the observed goal peg (``goal_pos`` of the observation).
+
+    Args:
+        agents: ``(goal_position, policy)`` pairs; goal positions in the world [m].
+    """
+
+    def __init__(self, agents: list[tuple[Any, Policy]]) -> None:
+        import numpy as np
+
+        if not agents:
+            raise CosurgeonError("GoalDispatchPolicy needs at least one agent")
+        self._np = np
+        self.goals = np.array([np.asarray(g, dtype=float) for g, _ in agents])
+        self.agents = [a for _, a in agents]
+        self.stateless = all(getattr(a, "stateless", False) for a in self.agents)
+
+    def reset(self) -> None:
+        """Reset every agent."""
+        for a in self.agents:
+            a.reset()
+
+    def act(self, obs: Any) -> Any:
+        """The action of the agent trained for the observed goal peg."""
+        from cosurgeon.envs.peg_transfer import OBS_LAYOUT
+
+        goal = self._np.asarray(obs, dtype=float)[OBS_LAYOUT["goal_pos"]]
+        i = int(self._np.argmin(self._np.linalg.norm(self.goals - goal, axis=1)))
+        return self.agents[i].act(obs)
+
+
+def _trained_target(path: Path) -> str:
+    meta = json.loads((path / "checkpoint.json").read_text())
+    target = meta.get("env", {}).get("target") or meta.get("config", {}).get("target")
+    if target not in ("close", "far"):
+        raise CosurgeonError(f"{path}: the checkpoint does not record its target peg; pass a single agent instead")
+    return str(target)
+
+
+def goal_dispatch(specs: list[str]) -> GoalDispatchPolicy:
+    """A :class:`GoalDispatchPolicy` over checkpoints or shipped names, each at the goal peg it was trained for."""
+    pairs = [(_goal_of_target(_trained_target(resolve_agent(spec))), load_policy(spec)) for spec in specs]
+    return GoalDispatchPolicy(pairs)
+
+
+@functools.cache
+def _goal_of_target(target: str) -> tuple[float, ...]:
+    """The goal-peg position [m] that observations show for ``target``."""
+    from cosurgeon.envs.peg_transfer import OBS_LAYOUT, PegTransferEnv
+
+    env = PegTransferEnv(target=target)
+    goal = env.reset(seed=0)[0][OBS_LAYOUT["goal_pos"]]
+    env.close()
+    return tuple(float(v) for v in goal)
+
+
 def shared_control_agent(spec: str, config: Any) -> Policy:
     """A fresh agent for shared-control trials with ``config`` (a ``SharedControlConfig``).
 
-    ``"expert"`` is the obstacle-unaware scripted expert with its step sizes matched to the shared-control period: it
-    stands in for an agent trained without obstacles. Anything else goes to :func:`load_policy` (a checkpoint
-    directory or a shipped agent's name). Module-level, so ``functools.partial(shared_control_agent, spec)`` can be
-    sent to worker processes.
+    - ``"expert"`` is the obstacle-unaware scripted expert with its step sizes matched to the shared-control period:
+      it stands in for an agent trained without obstacles.
+    - ``"A+B"`` joins agents trained for different goal pegs (:class:`GoalDispatchPolicy`).
+    - A shipped name that has a ``NAME-close`` sibling (``tgail``) is ``NAME+NAME-close``: the far-peg and close-peg
+      agents, so that the agent serves both targets of the dVRK study.
+    - Anything else goes to :func:`load_policy` (a checkpoint directory or a shipped agent's name).
+
+    Module-level, so ``functools.partial(shared_control_agent, spec)`` can be sent to worker processes.
     """
+    if "+" in spec:
+        return goal_dispatch(spec.split("+"))
+    if spec in SHIPPED and f"{spec}-close" in SHIPPED and not Path(spec).exists():
+        return goal_dispatch([spec, f"{spec}-close"])
     if spec == "expert":
         import math
 

@@ -899,21 +899,41 @@ def _demo_env(demos_path: Path) -> dict[str, Any]:
 @click.option("--seed", type=int, default=0, show_default=True, help="The same seed for all three learners.")
 @click.option("--timesteps", type=click.IntRange(min=1), default=None, help="Override the training budget.")
 @click.option("--quick", is_flag=True, help="A tiny budget for CI smoke runs.")
-def compare(demos_path: Path, out: Path, seed: int, timesteps: int | None, quick: bool) -> None:
-    """Fig. 2: train GAIL, Random GAIL and tGAIL with the same initial settings and plot their training curves."""
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=2,
+    show_default=True,
+    help="Learners trained at the same time, one process each (1: one after another, with progress bars).",
+)
+def compare(demos_path: Path, out: Path, seed: int, timesteps: int | None, quick: bool, workers: int) -> None:
+    """Fig. 2: train GAIL, Random GAIL and tGAIL with the same initial settings and plot their training curves.
+
+    Rerunning resumes each learner from its checkpoint in OUT/NAME (finished ones are only plotted).
+    """
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
     from cosurgeon.agents.evaluation import plot_training_curves
-    from cosurgeon.agents.gail import VARIANTS, train_gail
+    from cosurgeon.agents.gail import VARIANTS, train_gail, train_gail_job
     from cosurgeon.data.demos import load_demos
 
     trajs = load_demos(demos_path)
     env_kwargs = _demo_env(demos_path)
-    curves = {}
-    for algo in VARIANTS:
-        ck = out / algo
-        train_gail(
-            trajs, _gail_config(algo, quick, timesteps), seed, ck, env_kwargs=env_kwargs, resume=True, progress=True
-        )
-        curves[algo] = json.loads((ck / "checkpoint.json").read_text())["curve"]
+    configs = {algo: _gail_config(algo, quick, timesteps) for algo in VARIANTS}
+    if workers == 1:
+        for algo in VARIANTS:
+            train_gail(trajs, configs[algo], seed, out / algo, env_kwargs=env_kwargs, resume=True, progress=True)
+    else:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+            jobs = {
+                algo: pool.submit(train_gail_job, trajs, configs[algo], seed, out / algo, env_kwargs)
+                for algo in VARIANTS
+            }
+            click.echo(f"training {', '.join(VARIANTS)} in {workers} processes (checkpoints in {out}/NAME)")
+            for algo, job in jobs.items():
+                click.echo(f"{algo}: done, kept policy's evaluation success {job.result():.2f}")
+    curves = {algo: json.loads((out / algo / "checkpoint.json").read_text())["curve"] for algo in VARIANTS}
     paths = plot_training_curves(curves, out / "training_curves")
     for algo, curve in curves.items():
         click.echo(f"{algo:12s} final random-start success {curve[-1]['success_random']:.2f}")

@@ -224,7 +224,7 @@ def write_demos(
         command, config, seed, extra: the run record of the sidecar (``extra`` must include ``episodes``).
     """
     minari = _minari()
-    out = Path(out)
+    out = Path(out).absolute()  # Minari resolves its data path against its root: a relative root breaks it
     out.parent.mkdir(parents=True, exist_ok=True)
     env = gym.make("cosurgeon/PegTransfer-v0", **env_kwargs)
     with (

@@ -14,6 +14,7 @@ import dataclasses
 import json
 import os
 import sqlite3
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from cosurgeon.control.shared import k_alpha_level_times
-from cosurgeon.errors import ConfigError
+from cosurgeon.errors import ConfigError, CosurgeonError
 from cosurgeon.study.protocol import Block, Protocol, TrialSpec
 from cosurgeon.study.storage import StudyDB
 
@@ -149,6 +150,16 @@ def _run_participant(
         agent = None if spec.mode == "fc" else make_agent(config)
         result = run_one(make_operator(), agent, spec.mode, spec.target, spec.obstacle, seed=tseed, config=config)
         log_rel = f"{db.path.stem}_logs/p{participant:03d}_t{index:03d}.parquet"
+        if result.status == "aborted":
+            # A device that dropped out or a closed viewer: keep the log, store no trial, and stop; the same command
+            # runs this slot again.
+            aborted = db_dir / log_rel.replace(".parquet", f"_aborted_{int(time.time())}.parquet")
+            _write_log(aborted, result)
+            reason = next((e.get("reason") for e in result.events if e.get("kind") == "abort"), "aborted")
+            raise CosurgeonError(
+                f"trial {index + 1} of participant {participant} was aborted ({reason}); it is not stored, its log is "
+                f"in {aborted}; run the same command again to redo it"
+            )
         _write_log(db_dir / log_rel, result)
         try:
             db.commit_trial(_row(participant, index, spec, tseed, result, log_rel, config.control_dt), result.events)
