@@ -48,3 +48,23 @@ def test_config_is_checked() -> None:
     with pytest.raises(ConfigError, match="dvrk_agent"):
         ReproduceConfig(dvrk_agent="ppo")
     assert ReproduceConfig.quick_budget().n_starts == 40
+
+
+def test_an_interrupted_run_is_held_to_its_settings(tmp_path: Path) -> None:
+    from cosurgeon.errors import CosurgeonError
+    from cosurgeon.reproduce import reproduce
+
+    out = tmp_path / "rep"
+    cfg = ReproduceConfig.quick_budget(n_starts=2, sim_participants=1, dvrk_participants=1, workers=1)
+    lines: list[str] = []
+
+    def stop_after_demos(line: str) -> None:
+        lines.append(line)
+        if line.startswith("[2/6]"):
+            raise KeyboardInterrupt  # Ctrl-C while the agents load
+
+    with pytest.raises(KeyboardInterrupt):
+        reproduce(out, cfg, say=stop_after_demos)
+    assert json.loads((out / "reproduce.json").read_text())["complete"] is False
+    with pytest.raises(CosurgeonError, match="other settings"):
+        reproduce(out, ReproduceConfig.quick_budget(seed=3, workers=1), say=lines.append)

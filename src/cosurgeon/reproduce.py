@@ -242,6 +242,8 @@ def reproduce(out: Path, cfg: ReproduceConfig, say: Callable[[str], None] = prin
                 f"{out} holds a reproduce run with other settings ({', '.join(changed)}); pass another --out or "
                 "the same settings"
             )
+    else:  # recorded now, so that an interrupted run is also held to its settings when resumed
+        write_json(previous, {"config": dataclasses.asdict(cfg), "complete": False})
     seconds: dict[str, float] = {}
     steps = 6
 
@@ -297,6 +299,7 @@ def reproduce(out: Path, cfg: ReproduceConfig, say: Callable[[str], None] = prin
         generalization={n: {"successes": r["successes"], "n": r["n"]} for n, r in gen["agents"].items()},
         studies={"simulation": sim, "dvrk": dvrk},
         paper=PAPER,
+        complete=True,
     )
     index = rdir / "index.html"
     index.write_text(_index_html(record, gen, reports, out))
