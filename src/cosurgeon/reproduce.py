@@ -143,15 +143,7 @@ def _agents(out: Path, cfg: ReproduceConfig, demos: Path, say: Callable[[str], N
             train_maxent_irl(trajs, MaxEntIRLConfig(), cfg.seed).save(ck)
             continue
         variant = name.removesuffix("-close")
-        gcfg = GAILConfig(variant=variant)
-        if cfg.quick:
-            gcfg = GAILConfig(
-                variant=variant,
-                total_timesteps=2 * gcfg.n_envs * gcfg.n_steps,
-                eval_every=2,
-                eval_episodes=2,
-                bc_epochs=5,
-            )
+        gcfg = GAILConfig.quick(variant) if cfg.quick else GAILConfig(variant=variant)
         jobs.append((name, trajs, gcfg, ck, demos_env_kwargs(source)))
     if jobs:
         import multiprocessing as mp

@@ -192,6 +192,18 @@ class GAILConfig:
         if self.n_steps < round(self.time_limit / 0.1):
             raise ConfigError("n_steps must cover a whole training episode: n_steps >= time_limit / control_dt")
 
+    @classmethod
+    def quick(cls, variant: str) -> GAILConfig:
+        """A tiny budget for CI smoke runs (two rollouts; the agent will not be good)."""
+        base = cls(variant=variant)
+        return cls(
+            variant=variant,
+            total_timesteps=2 * base.n_envs * base.n_steps,
+            eval_every=2,
+            eval_episodes=2,
+            bc_epochs=5,
+        )
+
 
 # --------------------------------------------------------------------------------------------- normalisation
 @dataclass(frozen=True)

@@ -110,6 +110,9 @@ class GoalDispatchPolicy:
         self.goals = np.array([np.asarray(g, dtype=float) for g, _ in agents])
         self.agents = [a for _, a in agents]
         self.stateless = all(getattr(a, "stateless", False) for a in self.agents)
+        from cosurgeon.envs.peg_transfer import OBS_LAYOUT
+
+        self._goal_slice = OBS_LAYOUT["goal_pos"]
 
     def reset(self) -> None:
         """Reset every agent."""
@@ -118,9 +121,7 @@ class GoalDispatchPolicy:
 
     def act(self, obs: Any) -> Any:
         """The action of the agent trained for the observed goal peg."""
-        from cosurgeon.envs.peg_transfer import OBS_LAYOUT
-
-        goal = self._np.asarray(obs, dtype=float)[OBS_LAYOUT["goal_pos"]]
+        goal = self._np.asarray(obs, dtype=float)[self._goal_slice]
         i = int(self._np.argmin(self._np.linalg.norm(self.goals - goal, axis=1)))
         return self.agents[i].act(obs)
 

@@ -847,11 +847,7 @@ def _gail_config(algo: str, quick: bool, timesteps: int | None, overrides: tuple
 
     from cosurgeon.agents.gail import GAILConfig
 
-    cfg = GAILConfig(variant=algo)
-    if quick:
-        cfg = GAILConfig(
-            variant=algo, total_timesteps=2 * cfg.n_envs * cfg.n_steps, eval_every=2, eval_episodes=2, bc_epochs=5
-        )
+    cfg = GAILConfig.quick(algo) if quick else GAILConfig(variant=algo)
     if timesteps is not None:
         cfg.total_timesteps = timesteps
     if overrides:
