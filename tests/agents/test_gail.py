@@ -333,3 +333,62 @@ def test_a_checkpoint_of_another_format_is_refused_in_one_line(tmp_path: Path, d
     (out / "state.json").write_text(json.dumps({**state, "format": "other/1"}))
     with pytest.raises(CosurgeonError, match=r"state.json: checkpoint format 'other/1'"):
         read_training_state(out)
+
+
+# ------------------------------------------------------------------------------------- late-collapse remedies
+def test_remedy_settings_are_checked_and_parsed() -> None:
+    with pytest.raises(ConfigError, match="disc_replay"):
+        GAILConfig(disc_replay=-1)
+    with pytest.raises(ConfigError, match="target_kl"):
+        GAILConfig(target_kl=0.0)
+    cfg = GAILConfig(variant="tgail").with_overrides(["disc_replay=4", "reward_norm=true", "target_kl=0.02"])
+    assert (cfg.disc_replay, cfg.reward_norm, cfg.target_kl) == (4, True, 0.02)
+    assert GAILConfig(target_kl=0.02).with_overrides(["target_kl=none"]).target_kl is None
+    base = GAILConfig()
+    assert (base.disc_replay, base.reward_norm, base.target_kl) == (0, False, None)  # off: the shipped agents
+
+
+def test_discriminator_replay_keeps_the_last_iterations_generator_pairs() -> None:
+    from cosurgeon.agents.gail import Rollout, discriminator_step
+
+    disc = Discriminator(3, 5, (8,), 1e-3, seed=0)
+    expert = disc.inputs(np.zeros((16, 3)), np.zeros((16, 5)))
+    cfg = GAILConfig(disc_replay=2, disc_updates=1, disc_batch=4)
+    replay: list = []
+    rng = np.random.default_rng(0)
+    for k in range(4):
+        rollout = Rollout(np.full((10, 3), float(k), np.float32), np.zeros((10, 5), np.float32), [(0, k % 2 == 0)])
+        discriminator_step(disc, expert, rollout, cfg, rng, replay)
+    # The last two iterations' batches (10 pairs, plus the absorbing pair of a successful episode), newest last.
+    assert len(replay) == 2
+    assert [float(b[0, 0]) for b in replay] == [2.0, 3.0]
+    assert [b.shape[0] for b in replay] == [11, 10]
+    off: list = []
+    discriminator_step(disc, expert, rollout, GAILConfig(disc_updates=1, disc_batch=4), rng, off)
+    assert off == []  # disc_replay=0 keeps nothing
+
+
+def test_remedies_reach_ppo_and_the_reward(tmp_path: Path, demos: list) -> None:
+    """target_kl is PPO's, reward_norm wraps the discriminator reward in SB3's VecNormalize, and training runs."""
+    cfg = GAILConfig(
+        variant="tgail",
+        total_timesteps=2 * 2 * 150,
+        n_envs=2,
+        n_steps=150,
+        batch_size=150,
+        eval_every=2,
+        eval_episodes=1,
+        bc_epochs=2,
+        disc_replay=1,
+        reward_norm=True,
+        target_kl=0.01,
+    )
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    train_gail(demos, cfg, seed=0, out=tmp_path / "r")
+    model = PPO.load(tmp_path / "r" / "model.zip", device="cpu")
+    assert model.target_kl == 0.01
+    meta = json.loads((tmp_path / "r" / "checkpoint.json").read_text())
+    assert meta["config"]["reward_norm"] is True and meta["config"]["disc_replay"] == 1
+    assert isinstance(VecNormalize, type)

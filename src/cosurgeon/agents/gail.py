@@ -185,6 +185,20 @@ class GAILConfig:
     """Behaviour-cloning minibatch steps on the demonstrations after every PPO update (0 disables): a BC term that
     keeps the generator near the demonstrated actions on the demonstrated states (Jena et al. 2020). The same for all
     variants."""
+    disc_replay: int = 0
+    """Late-collapse remedy (off by default): the discriminator's generator batch also holds the generator pairs of
+    the last ``disc_replay`` iterations (a FIFO replay of older generator samples, as in Shrivastava et al. 2017), so
+    that ``D`` keeps penalising behaviour the generator showed before and could drift back to. The buffer lives in
+    memory: a resumed run starts it empty."""
+    reward_norm: bool = False
+    """Late-collapse remedy (off by default): scale the discriminator reward by the running standard deviation of the
+    discounted return, with SB3's ``VecNormalize(norm_obs=False, norm_reward=True)``, so that the small differences
+    of a near-0.5 ``D`` are not drowned by the constant part. Its statistics live in memory: a resumed run restarts
+    them."""
+    target_kl: float | None = None
+    """Late-collapse remedy (off by default): PPO's ``target_kl``; an update stops its epochs early once the
+    approximate KL divergence from the rollout's policy exceeds 1.5 times this, which bounds how far one noisy update
+    moves the policy."""
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -193,8 +207,10 @@ class GAILConfig:
             raise ConfigError(f"tgail_rule must be one of {', '.join(TGAIL_RULES)}, not {self.tgail_rule!r}")
         if self.features not in ("task", "raw"):
             raise ConfigError(f"features must be 'task' or 'raw', not {self.features!r}")
-        if self.disc_grad_penalty < 0 or self.bc_reg_steps < 0:
-            raise ConfigError("disc_grad_penalty and bc_reg_steps must be >= 0")
+        if self.disc_grad_penalty < 0 or self.bc_reg_steps < 0 or self.disc_replay < 0:
+            raise ConfigError("disc_grad_penalty, bc_reg_steps and disc_replay must be >= 0")
+        if self.target_kl is not None and not self.target_kl > 0:
+            raise ConfigError(f"target_kl must be > 0 (or None), not {self.target_kl!r}")
         for name in (
             "total_timesteps",
             "n_envs",
@@ -249,6 +265,8 @@ class GAILConfig:
                     f"{text!r}: expected KEY=VALUE with KEY a GAILConfig field ({', '.join(sorted(names))})"
                 )
             current = getattr(self, key)
+            if key in _OPTIONAL_FLOATS:
+                current = None  # parsed as "none" or a float, whatever the current value
             try:
                 values[key] = _parse_like(current, raw)
             except ValueError:
@@ -268,8 +286,14 @@ class GAILConfig:
         )
 
 
+#: GAILConfig fields that are a float or None.
+_OPTIONAL_FLOATS = frozenset({"target_kl"})
+
+
 def _parse_like(current: Any, raw: str) -> Any:
     """``raw`` read as the type of ``current`` (see :meth:`GAILConfig.with_overrides`); ValueError if it is not."""
+    if current is None:  # an optional float (target_kl): "none" keeps it off
+        return None if raw.lower() in ("none", "null", "") else float(raw)
     if isinstance(current, bool):
         if raw.lower() not in ("true", "false", "1", "0"):
             raise ValueError(raw)
@@ -974,6 +998,7 @@ def make_ppo(env: Any, config: GAILConfig, seed: int) -> Any:
         gae_lambda=config.gae_lambda,
         ent_coef=config.ent_coef,
         clip_range=config.clip_range,
+        target_kl=config.target_kl,
         policy_kwargs={"net_arch": list(config.net_arch), "log_std_init": config.log_std_init},
         seed=seed,
         device="cpu",
@@ -1049,13 +1074,26 @@ def expert_inputs(disc: Discriminator, obs: NDArray[np.float32], act: NDArray[np
 
 
 def discriminator_step(
-    disc: Discriminator, expert: Any, rollout: Rollout, config: GAILConfig, rng: np.random.Generator
+    disc: Discriminator,
+    expert: Any,
+    rollout: Rollout,
+    config: GAILConfig,
+    rng: np.random.Generator,
+    replay: list[Any] | None = None,
 ) -> dict[str, float]:
     """The discriminator update of an iteration: :func:`update_discriminator` between ``expert`` (from
-    :func:`expert_inputs`) and the rollout's pairs plus one absorbing pair per successful episode."""
+    :func:`expert_inputs`) and the rollout's pairs plus one absorbing pair per successful episode.
+
+    With ``config.disc_replay > 0``, ``replay`` (a list the caller keeps between iterations) holds the generator
+    batches of the last ``disc_replay`` iterations; they join this one's, and this one's joins the list."""
     generator = disc.inputs(rollout.obs, rollout.actions)
     if rollout.successes:
         generator = disc.torch.cat([generator, disc.absorbing(rollout.successes)])
+    if config.disc_replay and replay is not None:
+        current = generator
+        generator = disc.torch.cat([current, *replay])
+        replay.append(current)
+        del replay[: max(0, len(replay) - config.disc_replay)]
     return update_discriminator(
         disc, expert, generator, config.disc_updates, config.disc_batch, rng, config.disc_grad_penalty
     )
@@ -1120,17 +1158,23 @@ def train_gail(
     venv = make_vec_env(train_kwargs, selector, normalizer, config.n_envs, seed)
     disc = Discriminator(normalizer.dim, 5, config.disc_hidden, config.disc_lr, seed)
     rew_env = _vec_reward_wrapper()(venv, disc, config.gamma)
-    model = make_ppo(rew_env, config, seed)
+    ppo_env = rew_env
+    if config.reward_norm:
+        with optional_imports("learn", what="GAIL training"):
+            from stable_baselines3.common.vec_env import VecNormalize
+        ppo_env = VecNormalize(rew_env, norm_obs=False, norm_reward=True, gamma=config.gamma)
+    model = make_ppo(ppo_env, config, seed)
 
     demo_obs, demo_act = stack(trajectories)
     demo_obs_n = normalizer(demo_obs)
     expert_in = expert_inputs(disc, demo_obs_n, demo_act, len(trajectories))
     rng = np.random.default_rng(seed)
+    replay: list[Any] = []
     started = time.perf_counter()
     saved = read_training_state(out) if resume else None
     if saved is not None:
         state = TrainingState.from_json(saved)
-        model = PPO.load(out / "model.zip", env=rew_env, device="cpu")
+        model = PPO.load(out / "model.zip", env=ppo_env, device="cpu")
         disc.net.load_state_dict(torch.load(out / "discriminator.pt", weights_only=True))
         selector.load_state_dict(saved.get("selector", {}))
         rng = np.random.default_rng([seed, state.iteration])
@@ -1160,7 +1204,7 @@ def train_gail(
             set_learning_rate(model, learning_rate(config, state.iteration, iterations))
             selector.begin_iteration(rng)
             rollout = collect_rollout(model, rew_env)
-            stats = discriminator_step(disc, expert_in, rollout, config, rng)
+            stats = discriminator_step(disc, expert_in, rollout, config, rng, replay)
             if config.bc_reg_steps:
                 stats["bc_reg_loss"] = bc_reg.steps(config.bc_reg_steps)
             for start_id, success in rollout.finished:
@@ -1199,7 +1243,7 @@ def train_gail(
                 )
                 bar.update(task, status=f"random-start success {row['success_random']:.2f}")
             bar.update(task, completed=state.iteration)
-    rew_env.close()
+    ppo_env.close()
     if not (out / ACTOR_JSON).is_file() and (out / "policy.zip").is_file():  # a run begun before actor.npz existed
         write_actor(
             out, actor_from_sb3(PPO.load(out / "policy.zip", device="cpu")), algo=config.variant, source="policy.zip"

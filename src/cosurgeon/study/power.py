@@ -302,27 +302,35 @@ def simulate_pool(
 
 
 def plot_power(result: PowerResult, out: Path, title: str = "") -> Path:
-    """Draw the power curves (one line per comparison, with their 95 % Monte-Carlo intervals) to ``out``
-    (PNG or PDF by suffix)."""
+    """Draw the power curves to ``out`` (PNG or PDF by suffix): per comparison, a solid line for any detection (with
+    its 95 % Monte-Carlo interval) and a dashed line for detections with the paper's sign (the mode faster than the
+    control), so that a detection of the opposite effect does not read as power."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     colours = {"sup": "#0072B2", "seg-s": "#E69F00", "seg-a": "#009E73"}
-    fig, ax = plt.subplots(figsize=(4.2, 3.0), dpi=150)
+    fig, ax = plt.subplots(figsize=(4.2, 3.6), dpi=150)
     for (a, _b), key in zip(result.pairs, result.power, strict=True):
         lo = [c[0] for c in result.ci[key]]
         hi = [c[1] for c in result.ci[key]]
         col = colours.get(a, "0.3")
         ax.fill_between(result.participants, lo, hi, color=col, alpha=0.2, linewidth=0)
-        ax.plot(result.participants, result.power[key], "o-", color=col, label=key.upper().replace("-FC", " vs FC"))
+        name = key.upper().replace("-FC", " vs FC")
+        ax.plot(result.participants, result.power[key], "o-", color=col, label=f"{name}, any sign")
+        same = result.same_direction.get(key)
+        if same is not None:  # a detection with the opposite sign to the paper's finding is not a success
+            ax.plot(
+                result.participants, same, "s--", color=col, markersize=3, linewidth=1.0, label=f"{name}, paper's sign"
+            )
     ax.axhline(0.8, color="0.5", linestyle="--", linewidth=0.8)
     ax.set_xlabel("participants")
     ax.set_ylabel(f"power (alpha = {result.alpha:g})")
     ax.set_ylim(-0.02, 1.02)
     ax.set_title(title or f"{result.metric.replace('_', ' ')}: paper's pipeline", fontsize=9)
-    ax.legend(frameon=False, fontsize=8)
+    ax.legend(frameon=False, fontsize=7, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.2))
+    fig.tight_layout()
     from cosurgeon.study.figures import save_figure
 
     return save_figure(fig, out)
