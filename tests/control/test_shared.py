@@ -193,3 +193,35 @@ def test_config_errors() -> None:
         SharedControlConfig(d_min=0.02, d_max=0.01)
     with pytest.raises(ConfigError, match="needs an agent"):
         run_trial(idle(), None, "sup")
+
+
+def test_the_hand_over_has_hysteresis_and_does_not_chatter_on_the_near_circle() -> None:
+    """A tool that wobbles across the 20 mm circle keeps the operator in charge; beyond 30 mm the agent takes over;
+    a new target (the grasp flag changes) starts from the entry radius again. Without hysteresis it chatters."""
+    from cosurgeon.control.controller import SharedController
+    from cosurgeon.envs.observation import OBS_LAYOUT
+
+    def obs(dist: float, grasped: bool = False) -> np.ndarray:
+        o = np.zeros(19, dtype=np.float32)
+        o[OBS_LAYOUT["tip_pos"]] = (0.0, 0.0, 0.03)
+        o[OBS_LAYOUT["block_rel"]] = (dist, 0.0, -0.02)  # the tab is dist [m] away horizontally
+        o[OBS_LAYOUT["goal_pos"]] = (0.025, 0.0, 0.0)  # 25 mm from the tip
+        o[OBS_LAYOUT["grasped"]] = 1.0 if grasped else 0.0
+        return o
+
+    wobble = [0.021, 0.019, 0.021, 0.025, 0.029, 0.021, 0.019, 0.022]
+    act = np.zeros(5)
+
+    def laws(cfg: SharedControlConfig, dists: list[float], grasped: list[bool] | None = None) -> list[str]:
+        c = SharedController("seg-a", cfg)
+        flags = grasped or [False] * len(dists)
+        return [c.step(HumanCommand(), act, obs(d, g), D=0.0)[1].law for d, g in zip(dists, flags, strict=True)]
+
+    with_h = laws(CFG, wobble + [0.031])
+    assert with_h == ["agent"] + ["human"] * 7 + ["agent"]
+    without = laws(SharedControlConfig(control_dt=0.02, near_exit_radius=0.02), wobble)
+    assert without == ["agent", "human", "agent", "agent", "agent", "agent", "human", "agent"]
+    # Near the tab, then the block is grasped: the goal 25 mm away is a new target, not near until 20 mm.
+    assert laws(CFG, [0.01, 0.01], [False, True]) == ["human", "agent"]
+    with pytest.raises(ConfigError, match="near_exit_radius"):
+        SharedControlConfig(near_radius=0.02, near_exit_radius=0.01)

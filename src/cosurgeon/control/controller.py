@@ -74,6 +74,12 @@ class SharedControlConfig:
     """The human's constant share for the ``fixed`` arbiter."""
     near_radius: float = 0.02
     """Horizontal distance to the current target under which SEG modes hand over to the operator [m]."""
+    near_exit_radius: float = 0.03
+    """Horizontal distance to the same target beyond which a tool that was near counts as away again [m]: the
+    hand-over has hysteresis, so that a tool on the ``near_radius`` circle does not flip the authority between the
+    operator and the agent every few ticks (measured: a SEG-A trial that chattered there for 240 s until it timed
+    out; docs/study.md). The target changes (tab or goal) when the grasp flag does, and that resets it.
+    ``near_exit_radius = near_radius`` switches without hysteresis."""
     dropout_abort_s: float = 1.0
     """A device dropout longer than this aborts the trial [s]."""
     tremor_filter: str = "butterworth"
@@ -96,6 +102,11 @@ class SharedControlConfig:
             raise ConfigError(
                 f"need 0 <= d_min < d_max [m], got d_min={self.d_min}, d_max={self.d_max}; "
                 "d_max must exceed d_min (the band over which authority passes from agent to human)"
+            )
+        if not (math.isfinite(self.near_radius) and self.near_radius > 0 and self.near_exit_radius >= self.near_radius):
+            raise ConfigError(
+                f"need 0 < near_radius <= near_exit_radius [m], got near_radius={self.near_radius}, "
+                f"near_exit_radius={self.near_exit_radius}"
             )
         check_choice("arbiter", self.arbiter, ARBITER_NAMES)
         check_choice("jaw rule", self.jaw_rule, JAW_RULES)
@@ -212,6 +223,7 @@ class SharedController:
         self._last_agent_jaw: bool | None = None
         self._jaw_by = "agent"
         self._jaw = False
+        self._near: tuple[bool, bool] = (False, False)  # (near, grasped): the hand-over's hysteresis state
 
     def step(
         self,
@@ -277,11 +289,14 @@ class SharedController:
         # Mode and law.
         obs = observation
         tx, ty = float(obs[_TIP]), float(obs[_TIP + 1])
-        if float(obs[_GRASPED]) > 0.5:
+        grasped = float(obs[_GRASPED]) > 0.5
+        if grasped:
             gx, gy = float(obs[_GOAL]), float(obs[_GOAL + 1])
         else:
             gx, gy = tx + float(obs[_REL]), ty + float(obs[_REL + 1])
-        near = math.hypot(tx - gx, ty - gy) <= cfg.near_radius
+        was_near = self._near == (True, grasped)  # near the same target on the last tick
+        near = math.hypot(tx - gx, ty - gy) <= (cfg.near_exit_radius if was_near else cfg.near_radius)
+        self._near = (near, grasped)
         law = mode_law(self.mode, near, self.pedal_latched)
         if law == "blend":
             dx, rec = self.arbiter.arbitrate(dx_h, dx_a, D)

@@ -10,8 +10,9 @@ The paper's Table I:
 | `fc`    | operator alone (tremor-filtered)      | operator alone (tremor-filtered) |
 
 "Near" means within ``near_radius`` (horizontally) of the current target: the grasp tab while the tool is empty, the
-goal peg while it holds the block. The pedal: "we allow the operator to switch back to manual by pressing a pedal"
-(Sec. III-A), in any mode; here it latches for the rest of the trial.
+goal peg while it holds the block; a tool that was near stays near out to ``near_exit_radius`` (hysteresis, in
+:class:`~cosurgeon.control.controller.SharedController`). The pedal: "we allow the operator to switch back to manual
+by pressing a pedal" (Sec. III-A), in any mode; here it latches for the rest of the trial.
 
 Table I says "operator + agent" for the whole tool, but eq. (1) blends displacements; it says nothing about the jaw,
 which is open or closed and cannot be blended. The wrist and jaw rules are therefore explicit choices
