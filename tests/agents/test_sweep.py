@@ -73,6 +73,9 @@ def test_sweep_smoke_writes_the_table_and_resumes(
         assert res["seed"] == s and len(res["success"]) == 3 and res["curve"]
         assert (out / "runs" / "tgail" / f"seed-{s}" / "actor.npz").is_file()
     assert (out / "training_curves.png").is_file() and rec["core_hours"] > 0
+    # Fig. 4 of the median seed, drawn from the stored per-start outcomes.
+    assert row["median_seed"] in (0, 1) and (out / "generalization_median.png").stat().st_size > 5000
+    assert str(out / "generalization_median.png") in rec["figures"]
     capsys.readouterr()
     assert main([*common, "--n-starts", "3", "--workers", "1"]) == 0
     assert "2 done, 0 to run" in capsys.readouterr().out

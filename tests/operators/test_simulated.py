@@ -442,3 +442,44 @@ def test_runs_through_the_shared_control_runner() -> None:
     assert fc.placed and sup.placed
     assert fc.clutch_count >= 1
     assert sup.completion_time < fc.completion_time and sup.human_input < 0.2 * fc.human_input
+
+
+def test_seg_a_surgeon_plans_from_where_the_agent_left_the_tool() -> None:
+    """Given the tool on the hand-over circle, the surgeon moves it on to the tab. The route it planned at the start
+    (from where the tool was then) led it back out of the circle: the authority went back and forth every few
+    seconds until it pressed the pedal at 33 s. This is the traced trial (docs/study.md): calibrated participant 1,
+    trial 6 of the dVRK predictions (SEG-A, close peg, shipped tGAIL agents)."""
+    from cosurgeon.agents.registry import shared_control_agent
+    from cosurgeon.control.controller import SharedControlConfig
+    from cosurgeon.control.shared import run_trial
+    from cosurgeon.study.calibration import load_calibration
+    from cosurgeon.study.runner import SurgeonSource, trial_seed
+
+    source = SurgeonSource(load_calibration("dvrk").factory())
+    person = source.participants(0, 4)[1]
+    cfg = SharedControlConfig(time_limit=300.0)  # the dVRK protocol's
+    agent = shared_control_agent("tgail+tgail-close", cfg)
+    r = run_trial(source.operator(person), agent, "seg-a", "close", "none", seed=trial_seed(0, 1, 6), config=cfg)
+    grasp = next((e["time"] for e in r.events if e["kind"] == "grasp"), r.completion_time)
+    switches = [e["to"] for e in r.events if e["kind"] == "authority" and e["time"] < grasp]
+    assert switches == ["agent", "human"]
+    assert not any(e["kind"] == "pedal" for e in r.events) and grasp < 20.0
+
+
+def test_after_two_missed_grasps_the_surgeon_backs_off_and_grasps_again() -> None:
+    """The traced trial (docs/study.md: calibrated participant 0, trial 9 of the dVRK predictions, SEG-A, close peg):
+    the agent left the tool low beside the tab, and the surgeon closed the jaws on the same spot every 4 s until the
+    trial timed out at 300 s. Backing off to above the tab after two misses, it places the block."""
+    from cosurgeon.agents.registry import shared_control_agent
+    from cosurgeon.control.controller import SharedControlConfig
+    from cosurgeon.control.shared import run_trial
+    from cosurgeon.study.calibration import load_calibration
+    from cosurgeon.study.runner import SurgeonSource, trial_seed
+
+    source = SurgeonSource(load_calibration("dvrk").factory())
+    person = source.participants(0, 4)[0]
+    cfg = SharedControlConfig(time_limit=300.0)
+    agent = shared_control_agent("tgail+tgail-close", cfg)
+    r = run_trial(source.operator(person), agent, "seg-a", "close", "none", seed=trial_seed(0, 0, 9), config=cfg)
+    assert r.status != "timeout" and r.placed
+    assert sum(e["kind"] == "grasp" for e in r.events) >= 2  # it did miss (the block slipped) before it held it

@@ -5,6 +5,7 @@ Layout of ``out``::
 
     sweep.json                         the table: per variant, per-seed successes, mean, SD, 95 % interval
     training_curves.png / .svg         Fig. 2 with seed bands (GAIL family)
+    generalization_median.png / .svg   Fig. 4 per learner: each variant's median seed from every start
     runs/<variant>/seed-<s>/           the run's checkpoint (as ``cosurgeon train`` writes it) and result.json
 
 A run is one work item: it trains (resuming from its own checkpoint if one is there), then runs the trained agent
@@ -73,6 +74,32 @@ class SweepVariant:
             return {"learner": self.learner}
         out: dict[str, Any] = json.loads(json.dumps(dataclasses.asdict(self.config), default=str))
         return out
+
+
+def _plot_median_seeds(
+    table: dict[str, Any],
+    results: dict[tuple[str, int], dict[str, Any]],
+    starts: Sequence[dict[str, Any]],
+    trajs: Sequence[Trajectory],
+    env_kwargs: dict[str, Any],
+    out: Path,
+) -> list[Path]:
+    """Fig. 4 per learner: one panel per variant, its median seed's outcome from every start (as stored in its
+    ``result.json``; nothing is run again), written to ``out/generalization_median.png`` / ``.svg``."""
+    from cosurgeon.agents.evaluation import plot_generalization
+    from cosurgeon.sim.scene import SceneLayout, peg_positions
+
+    panels = {
+        f"{name} (median seed {row['median_seed']})": results[(name, row["median_seed"])] for name, row in table.items()
+    }
+    if any(len(r.get("success", [])) != len(starts) for r in panels.values()):
+        return []  # a result written before per-start outcomes were stored
+    layout = SceneLayout()
+    goal = layout.far_peg if env_kwargs.get("target", "far") == "far" else layout.close_peg
+    paths = [t.observations[:, :3] for t in trajs]
+    return plot_generalization(
+        panels, starts, paths, peg_positions(layout), goal, layout.start_peg, out / "generalization_median"
+    )
 
 
 def variant_grid(overrides: Sequence[str]) -> list[tuple[tuple[str, str], ...]]:
@@ -300,6 +327,7 @@ def run_sweep(
         if any(r["curve"] for r in runs):
             curves[v.name] = [r["curve"] for r in runs]
     figures = [str(p) for p in plot_training_bands(curves, out / "training_curves")] if curves else []
+    figures += [str(p) for p in _plot_median_seeds(table, results, starts, trajs, env_kwargs, out)]
     record = run_record(
         "sweep",
         {

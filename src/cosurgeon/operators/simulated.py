@@ -24,7 +24,10 @@ waypoint, and no shorter than the peak hand speed ``max_hand_speed`` allows. A d
 (``reaction_time``) after the trial starts and after each sub-movement ends: that is the visual feedback loop. When the
 tool (as seen in the observation) is not within tolerance of the waypoint, the next sub-movement is a correction;
 after ``max_attempts`` tries at one waypoint the surgeon settles for it or, where that cannot work (the block resting
-on the peg top, a grasp far off), looks again.
+on the peg top, a grasp far off), looks again. After two grasps in a row that did not lift the block clear (the jaws
+closed on nothing, or it slipped out while lifting), it backs off to above the tab before it descends again, instead
+of closing the jaws again where it is (measured: a calibrated SEG-A trial repeated the same missed grasp every 4 s for
+200 s until it timed out).
 
 **Timing.** A novice does not move all the time: before moving in each new phase it pauses ``planning_time`` to plan,
 before closing or opening the jaws on the block it hesitates ``hesitation``, and after a miss it takes
@@ -75,7 +78,11 @@ clutching, as on the dVRK.
   rest of the trial itself, if this trial it is willing to: a Bernoulli draw with the participant's
   ``pedal_probability`` at ``reset``. In SUP and SEG-S the same willing surgeon presses the pedal when its
   interventions are not followed (see *Closed loop*). The paper's pedal works in every mode (Sec. III-A);
-  ``pedal_modes`` restricts it, e.g. to ``("seg-a",)`` for the earlier model.
+  ``pedal_modes`` restricts it, e.g. to ``("seg-a",)`` for the earlier model. Whenever the tool comes back to it
+  from the agent alone (the hand-over near a target, or its own pedal press), it plans its route from where the tool
+  is: the route it planned before the agent moved the tool leads back to where the tool was (measured: without this,
+  calibrated surgeons steered the tool back out of the hand-over circle, the authority went back and forth, and 11 of
+  16 SEG-A trials ended in a pedal press at about 31 s; docs/study.md).
 
 Unknown modes are treated as ``"fc"``.
 
@@ -412,6 +419,7 @@ class _Trial:
     obstacle: tuple[Vec, float] | None = None
     obstacle_known: bool = False
     gain: float = 1.0  # the surgeon's estimate of tool motion per (scaled) hand motion [-]
+    missed_grasps: int = 0  # grasps in a row that did not lift the block (reset once it is lifted clear)
     unfollowed: int = 0  # intervention strokes in a row the tool did not follow
     unfollowed_since: float | None = None  # when that streak began [s]
     wait_until: float = -math.inf  # planning / re-look pause: no new sub-movement before this [s]
@@ -719,6 +727,8 @@ class SimulatedSurgeon:
         if s.grasped and tr.phase in ("approach", "descend", "grasp"):
             self._enter("lift", s, t)
         elif not s.grasped and tr.phase in _HOLDING:
+            if tr.phase == "lift":
+                tr.missed_grasps += 1  # it slipped out of the jaws before it was clear of the peg
             self._enter("approach", s, t)  # dropped: start over
         self._ensure_route(s)
         ph = tr.phase
@@ -728,7 +738,12 @@ class SimulatedSurgeon:
             final_ok = len(tr.route) == 1 and np.linalg.norm(tr.route[0] - s.tip) < 2.0 * p.tolerance
             if ph == "approach":
                 tab_xy = float(np.hypot(*(s.tab_seen[:2] - s.tip[:2])))
-                over_tab = tab_xy < p.via_tolerance and s.tip[2] < self._above_tab(s)[2] + p.via_tolerance
+                # After two missed grasps in a row it backs off: up to above the tab, and down again from there.
+                over_tab = (
+                    tr.missed_grasps < 2
+                    and tab_xy < p.via_tolerance
+                    and s.tip[2] < self._above_tab(s)[2] + p.via_tolerance
+                )
                 if (final_ok or over_tab) and abs(s.yaw_goal - s.yaw) < p.yaw_tolerance:
                     self._enter("descend", s, t)
             elif final_ok:
@@ -739,10 +754,12 @@ class SimulatedSurgeon:
                 self.stats.grasp_attempts += 1
         elif ph == "grasp":
             if t >= tr.t_phase + 2.0 * p.reaction_time + p.hesitation + _JAW_SETTLE:  # closed, waited, looked: missed
+                tr.missed_grasps += 1
                 self._relook("tab", t)
                 self._enter("approach", s, t)
         elif ph == "lift":
             if tr.lift_target is not None and abs(float(s.tip[2] - tr.lift_target[2])) < p.via_tolerance:
+                tr.missed_grasps = 0
                 self._enter("transfer", s, t)
         elif ph == "align":
             if np.linalg.norm(self._over_goal(s, 0.004) - s.tip) < p.tolerance:
@@ -886,12 +903,13 @@ class SimulatedSurgeon:
         tr, p = self._trial, self.params
         mode = context.mode
         immediate = False
+        handover = False  # the tool comes back to the surgeon from where the agent alone left it
         if mode not in ("sup", "seg-s", "seg-a") or tr.took_over:
             want = True
         elif mode == "sup":
             want, immediate = self._supervise(s, context, t, dt)
         elif context.authority == "human" or self._near_target(s):
-            want = True
+            want = handover = True
         elif mode == "seg-s":
             want, immediate = self._supervise(s, context, t, dt)
         else:  # seg-a: hands off, but the pedal is there
@@ -907,9 +925,13 @@ class SimulatedSurgeon:
             )
             if "seg-a" in self.pedal_modes and (willing_now or t - since >= p.reluctant_pedal_s - 1e-9):
                 self._press_pedal(t)
-                want = True
+                want = handover = True
         if want and not tr.active:
             tr.active = True
+            if handover:  # look where the tool is and plan from there, not along the route planned before
+                tr.route, tr.path = [], []
+                tr.path_start = s.tip.copy()
+                self._ensure_route(s)
             if tr.stroke is None:
                 tr.next_decision = max(tr.next_decision, t if immediate else t + p.reaction_time)
         elif not want and tr.active:
