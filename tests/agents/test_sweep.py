@@ -28,6 +28,18 @@ def test_a_repeated_key_is_a_grid_axis_crossed_with_the_others() -> None:
     assert v.name == "tgail[ent_coef=0.01,disc_updates=4,net_arch=64,64]" and "/" not in v.slug and "[" not in v.slug
 
 
+def test_one_at_a_time_makes_each_item_its_own_variant() -> None:
+    items = ["disc_replay=4", "reward_norm=true", "target_kl=0.02", "disc_replay=4"]
+    assert variant_grid(items, one_at_a_time=True) == [
+        (("disc_replay", "4"),),
+        (("reward_norm", "true"),),
+        (("target_kl", "0.02"),),
+    ]
+    assert variant_grid([], one_at_a_time=True) == [()]
+    names = [SweepVariant("tgail", None, combo).name for combo in variant_grid(items, one_at_a_time=True)]
+    assert names == ["tgail[disc_replay=4]", "tgail[reward_norm=true]", "tgail[target_kl=0.02]"]
+
+
 def test_seed_statistics_are_a_student_t_interval_over_seeds() -> None:
     from scipy import stats
 

@@ -102,17 +102,21 @@ def _plot_median_seeds(
     )
 
 
-def variant_grid(overrides: Sequence[str]) -> list[tuple[tuple[str, str], ...]]:
+def variant_grid(overrides: Sequence[str], one_at_a_time: bool = False) -> list[tuple[tuple[str, str], ...]]:
     """The grid of ``--set`` items: a key given more than once is an axis, crossed with the other keys.
 
     ``["ent_coef=0", "ent_coef=0.01", "disc_updates=4"]`` gives
     ``[(("ent_coef", "0"), ("disc_updates", "4")), (("ent_coef", "0.01"), ("disc_updates", "4"))]``; no items give
     one empty combination (the defaults). Values are kept as strings (the caller parses them).
 
+    With ``one_at_a_time`` each item is a variant of its own, everything else at the defaults (an ablation: one
+    change at a time): ``[(("ent_coef", "0"),), (("ent_coef", "0.01"),), (("disc_updates", "4"),)]``.
+
     Raises:
         ConfigError: an item is not ``KEY=VALUE``.
     """
     axes: dict[str, list[str]] = {}
+    singles: list[tuple[tuple[str, str], ...]] = []
     for item in overrides:
         key, sep, value = item.partition("=")
         if not sep or not key:
@@ -120,6 +124,9 @@ def variant_grid(overrides: Sequence[str]) -> list[tuple[tuple[str, str], ...]]:
         values = axes.setdefault(key, [])
         if value not in values:
             values.append(value)
+            singles.append(((key, value),))
+    if one_at_a_time:
+        return singles or [()]
     combos: list[tuple[tuple[str, str], ...]] = [()]
     for key, values in axes.items():
         combos = [(*c, (key, v)) for c in combos for v in values]

@@ -159,6 +159,11 @@ def compare(
     help="Override a GAILConfig field (GAIL family), as for `cosurgeon train`; a KEY given more than once is a grid "
     "axis: one variant per value, crossed with the other keys.",
 )
+@click.option(
+    "--one-at-a-time",
+    is_flag=True,
+    help="Each --set item is a variant of its own, the rest at the defaults (an ablation), instead of a grid.",
+)
 @click.option("--demos", "demos_path", type=click.Path(path_type=Path), required=True, help="Demonstration set.")
 @click.option(
     "--out",
@@ -181,6 +186,7 @@ def sweep(
     seeds: int,
     first_seed: int,
     overrides: tuple[str, ...],
+    one_at_a_time: bool,
     demos_path: Path,
     out: Path,
     n_starts: int | None,
@@ -204,7 +210,10 @@ def sweep(
         raise click.BadParameter(
             f"{', '.join(unknown) or 'nothing'}: pick from {', '.join(SWEEP_LEARNERS)}", param_hint="--learners"
         )
-    grid = variant_grid(overrides)
+    try:
+        grid = variant_grid(overrides, one_at_a_time)
+    except ConfigError as e:
+        raise click.BadParameter(str(e), param_hint="--set") from None
     variants: list[SweepVariant] = []
     for learner in dict.fromkeys(names):
         if learner == "maxent-irl":
