@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import gymnasium as gym
@@ -369,7 +370,7 @@ def test_discriminator_replay_keeps_the_last_iterations_generator_pairs() -> Non
 
 
 def test_remedies_reach_ppo_and_the_reward(tmp_path: Path, demos: list) -> None:
-    """target_kl is PPO's, reward_norm wraps the discriminator reward in SB3's VecNormalize, and training runs."""
+    """Training runs with all three remedies on: target_kl reaches PPO, and the settings are recorded."""
     cfg = GAILConfig(
         variant="tgail",
         total_timesteps=2 * 2 * 150,
@@ -384,11 +385,10 @@ def test_remedies_reach_ppo_and_the_reward(tmp_path: Path, demos: list) -> None:
         target_kl=0.01,
     )
     from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
 
     train_gail(demos, cfg, seed=0, out=tmp_path / "r")
     model = PPO.load(tmp_path / "r" / "model.zip", device="cpu")
     assert model.target_kl == 0.01
     meta = json.loads((tmp_path / "r" / "checkpoint.json").read_text())
     assert meta["config"]["reward_norm"] is True and meta["config"]["disc_replay"] == 1
-    assert isinstance(VecNormalize, type)
+    assert len(meta["curve"]) == 1 and math.isfinite(meta["curve"][0]["disc_loss"])
