@@ -72,6 +72,13 @@ def test_prioritised_rule_samples_in_proportion(demos: list) -> None:
     assert np.mean(np.array(picks) == 1) > 0.6
 
 
+def _tiny(variant: str, iterations: int = 2, **changes: object) -> GAILConfig:
+    """A training budget of ``iterations`` rollouts of 2 environments x 150 steps, evaluated on one episode."""
+    base = {"total_timesteps": iterations * 2 * 150, "n_envs": 2, "n_steps": 150, "batch_size": 150, "eval_every": 1,
+            "eval_episodes": 1, "bc_epochs": 2}  # fmt: skip
+    return GAILConfig(variant=variant, **{**base, **changes})
+
+
 def test_discriminator_learns_to_separate() -> None:
     disc = Discriminator(19, 5, (32, 32), 1e-2, seed=0)
     rng = np.random.default_rng(0)
@@ -94,17 +101,7 @@ def test_config_validation() -> None:
 
 @pytest.mark.parametrize("variant", ["gail", "random-gail", "tgail"])
 def test_quick_training_writes_a_checkpoint_and_resumes(tmp_path: Path, demos: list, variant: str) -> None:
-    cfg = GAILConfig(
-        variant=variant,
-        total_timesteps=2 * 2 * 150,
-        n_envs=2,
-        n_steps=150,
-        batch_size=150,
-        eval_every=1,
-        eval_episodes=1,
-        bc_epochs=2,
-        time_limit=15.0,
-    )
+    cfg = _tiny(variant, time_limit=15.0)
     from stable_baselines3 import PPO
 
     out = tmp_path / variant
@@ -306,16 +303,7 @@ def test_a_checkpoint_of_another_format_is_refused_in_one_line(tmp_path: Path, d
         check_checkpoint_format({"format": "cosurgeon.gail/9"}, "x/checkpoint.json")
     assert "\n" not in str(err.value) and str(err.value).startswith("x/checkpoint.json: ")
 
-    cfg = GAILConfig(
-        variant="gail",
-        total_timesteps=2 * 150,
-        n_envs=2,
-        n_steps=150,
-        batch_size=150,
-        eval_every=1,
-        eval_episodes=1,
-        bc_epochs=1,
-    )
+    cfg = _tiny("gail", iterations=1, bc_epochs=1)
     out = tmp_path / "run"
     train_gail(demos, cfg, seed=0, out=out)
     for name in ("checkpoint.json", "state.json"):
@@ -371,19 +359,7 @@ def test_discriminator_replay_keeps_the_last_iterations_generator_pairs() -> Non
 
 def test_remedies_reach_ppo_and_the_reward(tmp_path: Path, demos: list) -> None:
     """Training runs with all three remedies on: target_kl reaches PPO, and the settings are recorded."""
-    cfg = GAILConfig(
-        variant="tgail",
-        total_timesteps=2 * 2 * 150,
-        n_envs=2,
-        n_steps=150,
-        batch_size=150,
-        eval_every=2,
-        eval_episodes=1,
-        bc_epochs=2,
-        disc_replay=1,
-        reward_norm=True,
-        target_kl=0.01,
-    )
+    cfg = _tiny("tgail", eval_every=2, disc_replay=1, reward_norm=True, target_kl=0.01)
     from stable_baselines3 import PPO
 
     train_gail(demos, cfg, seed=0, out=tmp_path / "r")
