@@ -18,6 +18,7 @@ cosurgeon makes that concrete:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,21 +31,51 @@ __all__ = ["DeviationConfig", "closest_on_polyline", "distance_to_polyline"]
 
 def closest_on_polyline(p: NDArray[np.floating], path: NDArray[np.floating]) -> tuple[float, NDArray[np.float64]]:
     """Distance from point ``p`` (3,) to the polyline ``path`` (N, 3) [m], and the closest point on it (3,) [m]."""
-    pts = np.asarray(path, dtype=np.float64)
-    q = np.asarray(p, dtype=np.float64)
-    if pts.shape[0] == 0:
-        raise ValueError("empty reference path")
-    if pts.shape[0] == 1:
-        return float(np.linalg.norm(q - pts[0])), pts[0].copy()
-    a, b = pts[:-1], pts[1:]
-    ab = b - a
-    denom = np.einsum("ij,ij->i", ab, ab)
-    t = np.where(denom > 0, np.einsum("ij,ij->i", q - a, ab) / np.where(denom > 0, denom, 1.0), 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    closest = a + t[:, None] * ab
-    d2 = np.einsum("ij,ij->i", closest - q, closest - q)
-    i = int(np.argmin(d2))
-    return float(np.sqrt(d2[i])), closest[i]
+    return Polyline(path).closest(p)
+
+
+class Polyline:
+    """A polyline (N, 3) [m] with its segments prepared once, for many :meth:`closest` queries.
+
+    A reference path is queried every control tick but changes only when it is re-planned; this keeps the per-path
+    part of :func:`closest_on_polyline` (the segments and their squared lengths) and its total ``length`` [m], so a
+    query does only the per-point part. The arithmetic is exactly that of :func:`closest_on_polyline`.
+    """
+
+    __slots__ = ("_a", "_ab", "_positive", "_safe", "length", "points", "source")
+
+    def __init__(self, path: NDArray[np.floating]) -> None:
+        self.source = path  # the array this was made from (planners check it is still their current path)
+        pts = np.asarray(path, dtype=np.float64)
+        self.points: NDArray[np.float64] = pts
+        self.length = 0.0
+        if pts.shape[0] >= 2:
+            a = pts[:-1]
+            ab = pts[1:] - a
+            denom = np.einsum("ij,ij->i", ab, ab)
+            self._a, self._ab = a, ab
+            self._positive = denom > 0
+            self._safe = np.where(self._positive, denom, 1.0)
+            self.length = float(np.linalg.norm(ab, axis=1).sum())
+
+    def closest(self, p: NDArray[np.floating]) -> tuple[float, NDArray[np.float64]]:
+        """Distance from point ``p`` (3,) to the polyline [m], and the closest point on it (3,) [m]."""
+        pts = self.points
+        q = np.asarray(p, dtype=np.float64)
+        n = pts.shape[0]
+        if n == 0:
+            raise ValueError("empty reference path")
+        if n == 1:
+            v = q - pts[0]
+            return math.sqrt(v.dot(v)), pts[0].copy()  # = np.linalg.norm(v): sqrt of the dot product
+        a, ab = self._a, self._ab
+        t = np.where(self._positive, np.einsum("ij,ij->i", q - a, ab) / self._safe, 0.0)
+        t = np.clip(t, 0.0, 1.0)
+        closest = a + t[:, None] * ab
+        diff = closest - q
+        d2 = np.einsum("ij,ij->i", diff, diff)
+        i = int(d2.argmin())
+        return math.sqrt(d2[i]), closest[i]
 
 
 def distance_to_polyline(p: NDArray[np.floating], path: NDArray[np.floating]) -> float:

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosurgeon.agents.policy import Policy
-from cosurgeon.control.deviation import DeviationConfig, closest_on_polyline
+from cosurgeon.control.deviation import DeviationConfig, Polyline
 from cosurgeon.envs.observation import OBS_LAYOUT
 from cosurgeon.geometry import yaw_from_quaternion
 
@@ -72,13 +72,20 @@ def start_options_from_observation(observation: NDArray[np.floating]) -> dict[st
     return opts
 
 
-def _at_end(tip: NDArray[np.floating], points: NDArray[np.float64], truncated: bool, margin: float) -> bool:
+def _at_end(tip: NDArray[np.floating], path: Polyline, truncated: bool, margin: float) -> bool:
+    points = path.points
     if not truncated or len(points) < 2:
         return False
-    if float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum()) < 4.0 * margin:
+    if path.length < 4.0 * margin:
         return False
-    _, closest = closest_on_polyline(tip, points)
-    return float(np.linalg.norm(closest - points[-1])) <= margin
+    _, closest = path.closest(tip)
+    v = closest - points[-1]
+    return math.sqrt(v.dot(v)) <= margin  # = np.linalg.norm(v)
+
+
+def _polyline(cache: Polyline | None, points: NDArray[np.floating]) -> Polyline:
+    """``cache`` if it was made from ``points`` (the same array), else a new :class:`Polyline` of ``points``."""
+    return cache if cache is not None and cache.source is points else Polyline(points)
 
 
 class RolloutPlanner:
@@ -102,6 +109,7 @@ class RolloutPlanner:
         self.points: NDArray[np.float64] = np.zeros((0, 3))
         self.truncated = False
         self.generations = 0
+        self._path: Polyline | None = None  # self.points, prepared for the per-tick queries
 
     def plan(self, snapshot: Any, observation: NDArray[np.floating]) -> None:
         """Roll the agent out from ``snapshot`` (``PegTransferSim.get_state()``), or from ``observation``."""
@@ -126,7 +134,8 @@ class RolloutPlanner:
 
     def distance(self, tip: NDArray[np.floating]) -> float:
         """D: distance from the tool tip (3,) to the current reference path [m]."""
-        return closest_on_polyline(tip, self.points)[0]
+        self._path = path = _polyline(self._path, self.points)
+        return path.closest(tip)[0]
 
     def at_end(self, tip: NDArray[np.floating]) -> bool:
         """Whether the tip's closest path point is the end of a horizon-cut path (within ``end_margin``).
@@ -134,7 +143,8 @@ class RolloutPlanner:
         A path shorter than four margins (the agent barely moves in its own rollout) has no end to reach: re-planning
         it would give the same path again.
         """
-        return _at_end(tip, self.points, self.truncated, self.config.end_margin)
+        self._path = path = _polyline(self._path, self.points)
+        return _at_end(tip, path, self.truncated, self.config.end_margin)
 
     def close(self) -> None:
         """Release the clone."""
@@ -157,6 +167,7 @@ class ThreadedPlanner:
         self._wake = threading.Condition(self._lock)
         self._request: tuple[Any, NDArray[np.floating]] | None = None
         self._points: NDArray[np.float64] = np.zeros((0, 3))
+        self._path: Polyline | None = None  # the loop thread's prepared copy of the last finished path
         self._truncated = False
         self._done = 0
         self._stop = False
@@ -205,12 +216,14 @@ class ThreadedPlanner:
     def distance(self, tip: NDArray[np.floating]) -> float:
         """D to the last finished path [m]."""
         self._raise()
-        return closest_on_polyline(tip, self._points)[0]
+        self._path = path = _polyline(self._path, self._points)
+        return path.closest(tip)[0]
 
     def at_end(self, tip: NDArray[np.floating]) -> bool:
         """As :meth:`RolloutPlanner.at_end`, on the last finished path."""
         margin = getattr(getattr(self.inner, "config", None), "end_margin", 0.002)
-        return _at_end(tip, self._points, self._truncated, margin)
+        self._path = path = _polyline(self._path, self._points)
+        return _at_end(tip, path, self._truncated, margin)
 
     def close(self) -> None:
         """Stop the worker thread and close the inner planner."""
