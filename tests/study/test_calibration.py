@@ -110,7 +110,7 @@ def test_fc_summary_follows_the_stated_definitions() -> None:
 
 
 def _fake_simulator(protocol: str, theta: dict[str, float], seed: int, people: int = 4, attempts: int = 3,
-                    time_limit: float | None = None) -> list[dict[str, Any]]:  # fmt: skip
+                    time_limit: float | None = None, until_successes: int = 0) -> list[dict[str, Any]]:  # fmt: skip
     """A cheap stand-in with a known answer: time grows with pauses and movement, success falls with noise."""
     rng = np.random.default_rng(seed)
     base = 30.0 * theta["pause_scale"] ** 0.5 * theta["movement_scale"]
@@ -235,3 +235,63 @@ def test_the_block_reading_divides_the_simulation_studys_times_by_three() -> Non
         CalibrationConfig("dvrk", reading="block")
     with pytest.raises(Exception, match="unknown reading"):
         CalibrationConfig("simulation", reading="sum")
+
+
+def test_the_block_total_reading_keeps_the_papers_values_and_is_the_simulation_protocols_only() -> None:
+    t = cal._target("simulation", "block-total")
+    assert t.values == FC_TARGETS["simulation"].values and "failed attempts included" in t.reading
+    with pytest.raises(Exception, match="simulation protocol only"):
+        CalibrationConfig("dvrk", reading="block-total")
+
+
+def test_block_total_simulations_run_whole_blocks_until_three_successes() -> None:
+    """The protocol's FC block: attempts until three succeed, at most ``attempts``, stopped by the time budget."""
+    trials = cal.simulate_fc("simulation", THETA, seed=5, people=2, attempts=8, time_limit=120.0, until_successes=3)
+    for p in (0, 1):
+        mine = [t for t in trials if t["participant"] == p]
+        assert [t["attempt"] for t in mine] == list(range(len(mine)))
+        ok = sum(t["success"] for t in mine)
+        assert ok == 3 or len(mine) == 8  # a block ends at its third success or at its cap
+        assert ok < 3 or mine[-1]["success"]  # ... and not later
+    one = cal.simulate_fc("simulation", THETA, seed=5, people=1, attempts=8, time_limit=120.0, until_successes=3,
+                          block_time_budget=1.0)  # fmt: skip
+    assert len(one) == 1  # the first attempt used the whole budget
+    with pytest.raises(Exception, match="until_successes"):
+        cal.simulate_fc("dvrk", THETA, seed=5, people=1, until_successes=3)
+
+
+def test_fc_summary_block_total_sums_every_attempt_of_the_block() -> None:
+    rows = [
+        {"participant": 0, "placed": True, "success": False, "completion_time": 100.0},  # a failed attempt counts
+        {"participant": 0, "placed": True, "success": True, "completion_time": 80.0},
+        {"participant": 1, "placed": False, "success": False, "completion_time": 600.0},  # censored: its end time
+        {"participant": 1, "placed": True, "success": True, "completion_time": 60.0},
+    ]
+    d = fc_summary("simulation", rows, "block-total")
+    assert d["fc_time_mean_s"] == 420.0 and d["fc_time_sd_s"] == pytest.approx(np.std([180.0, 660.0], ddof=1))
+    assert d["fc_success_mean"] == 0.5
+    assert fc_summary("simulation", rows)["fc_time_mean_s"] == 75.0  # the transfer reading: placed trials' mean
+
+
+def test_block_total_calibrations_do_not_reuse_per_attempt_simulations(monkeypatch: pytest.MonkeyPatch,
+                                                                       tmp_path: Path) -> None:  # fmt: skip
+    """The readings ``transfer`` and ``block`` share their simulations; ``block-total`` simulates blocks, so a cache
+    of per-attempt simulations must not stand in for them."""
+    designs: list[int] = []
+
+    def recording(*args: Any, **kw: Any) -> list[dict[str, Any]]:
+        designs.append(int(kw.get("until_successes", 0)))
+        return _fake_simulator(*args, **kw)
+
+    monkeypatch.setattr(cal, "simulate_fc", recording)
+    cache = tmp_path / "sims.jsonl"
+    base = {"simulations": 8, "people": 2, "check_draws": 1, "check_people": 1, "posterior_samples": 50}
+    cal.calibrate(CalibrationConfig("simulation", **base), LocalBackend(workers=1), cache)
+    cal.calibrate(CalibrationConfig("simulation", reading="block", **base), LocalBackend(workers=1), cache)
+    assert designs.count(0) == 8 + 2  # the block reading reused the 8 simulations (each run adds its check)
+    designs.clear()
+    cal.calibrate(CalibrationConfig("simulation", reading="block-total", **base), LocalBackend(workers=1), cache)
+    assert designs == [3] * (8 + 1)  # all 8 simulated again, as blocks, and the check too
+    designs.clear()
+    cal.calibrate(CalibrationConfig("simulation", reading="block-total", **base), LocalBackend(workers=1), cache)
+    assert designs == [3]  # resumed: only its check ran again

@@ -33,10 +33,11 @@ PROTOCOLS = click.Choice(["dvrk", "simulation"])
 )
 @click.option(
     "--reading",
-    type=click.Choice(["transfer", "block"]),
+    type=click.Choice(["transfer", "block", "block-total"]),
     default="transfer",
     show_default=True,
-    help="Simulation protocol: read the paper's FC time as one transfer, or as the block of three.",
+    help="Simulation protocol: read the paper's FC time as one transfer, as the block of three (3x a transfer), or as "
+    "the time to complete the block, failed attempts included (simulates whole blocks; --attempts is their cap).",
 )
 @click.option(
     "--cache",

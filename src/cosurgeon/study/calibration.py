@@ -201,10 +201,20 @@ FC_TARGETS: dict[str, FCTarget] = {
 }
 
 
-#: How the simulation study's FC completion time may be read: per transfer (the protocol's reading), or as the time
-#: of the block of three successful transfers each participant had to complete (II-C), i.e. three times the
-#: participant's mean transfer time (so the mean and the SD over participants are divided by 3).
-READINGS = ("transfer", "block")
+#: How the simulation study's FC completion time may be read:
+#:
+#: - ``transfer``: one transfer (the protocol's reading, as its 600 s trial limit does);
+#: - ``block``: the block of three successful transfers each participant had to complete (II-C), as three times the
+#:   participant's mean transfer time (so the mean and the SD over participants are divided by 3);
+#: - ``block-total``: the time each participant took to complete that block, failed attempts included: "The
+#:   participants were required to complete three successful peg transfers with each controller" (II-C). The
+#:   simulations then run whole FC blocks (attempts until three succeed) instead of a fixed number of attempts.
+READINGS = ("transfer", "block", "block-total")
+
+#: A ``block-total`` simulation stops a participant's block once its attempts have used this much trial time [s]
+#: (six times the paper's mean block time): a compute budget for the slow corner of the prior, whose blocks are far
+#: from the paper's either way. Such a block's time is the time reached, a lower bound.
+BLOCK_TIME_BUDGET_S = 1800.0
 
 
 def _target(protocol: str, reading: str = "transfer") -> FCTarget:
@@ -216,7 +226,17 @@ def _target(protocol: str, reading: str = "transfer") -> FCTarget:
     if reading == "transfer":
         return t
     if protocol != "simulation":
-        raise ConfigError("the 'block' reading applies to the simulation protocol only (the dVRK study timed trials)")
+        raise ConfigError(f"the {reading!r} reading applies to the simulation protocol only (the dVRK study timed "
+                          "trials)")  # fmt: skip
+    if reading == "block-total":
+        return dataclasses.replace(
+            t,
+            reading=t.reading.replace(
+                "read as one transfer, as the protocol's 600 s limit does",
+                "read here as the time each participant took to complete the block of three successful transfers, "
+                "failed attempts included",
+            ),
+        )
     values = tuple(v / 3.0 if s.startswith("fc_time") else v for s, v in zip(t.stats, t.values, strict=True))
     return dataclasses.replace(
         t,
@@ -250,6 +270,8 @@ def simulate_fc(
     people: int = 4,
     attempts: int = 3,
     time_limit: float | None = None,
+    until_successes: int = 0,
+    block_time_budget: float = BLOCK_TIME_BUDGET_S,
 ) -> list[dict[str, Any]]:
     """Simulate a small FC-only study: ``people`` participants at the calibrated factors ``theta``.
 
@@ -262,12 +284,17 @@ def simulate_fc(
         theta: the knobs (:data:`KNOBS`).
         seed: seeds the participants and the trials.
         people: simulated participants.
-        attempts: FC trials per participant in the simulation protocol (dVRK: its four FC trials, once each).
+        attempts: FC trials per participant in the simulation protocol (dVRK: its four FC trials, once each); with
+            ``until_successes``, the most attempts of a block.
         time_limit: the trial time limit [s]; default the protocol's.
+        until_successes: simulation protocol: 0 runs ``attempts`` trials per participant; more runs the FC block as
+            the protocol does, attempts until this many succeed (at most ``attempts``, and stopping once the block's
+            trials have used ``block_time_budget`` seconds).
+        block_time_budget: see ``until_successes`` [s].
 
     Returns:
-        One record per trial: ``participant``, ``target``, ``obstacle``, ``placed``, ``success``,
-        ``completion_time`` [s] (the end time when not placed).
+        One record per trial: ``participant``, ``attempt`` (0-based, per participant), ``target``, ``obstacle``,
+        ``placed``, ``success``, ``completion_time`` [s] (the end time when not placed).
     """
     from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.control.shared import run_trial
@@ -277,6 +304,8 @@ def simulate_fc(
 
     if people < 1 or attempts < 1:
         raise ConfigError(f"people and attempts must be at least 1, got {people} and {attempts}")
+    if until_successes < 0 or (until_successes and protocol != "simulation"):
+        raise ConfigError("until_successes must be 0, or positive in the simulation protocol (its blocks)")
     factory = factory_for(theta)
     proto = get_protocol(protocol)
     cfg = SharedControlConfig(time_limit=float(time_limit or proto.time_limit))
@@ -290,13 +319,19 @@ def simulate_fc(
         conds = fc_conditions(protocol, int(rng.integers(2**31)))
         if protocol == "simulation":
             conds = conds * attempts
-        for (target, obstacle), tseed in zip(conds, trial_rng.spawn(len(conds)), strict=True):
+        successes, used = 0, 0.0
+        for i, ((target, obstacle), tseed) in enumerate(zip(conds, trial_rng.spawn(len(conds)), strict=True)):
+            if until_successes and (successes >= until_successes or used >= block_time_budget):
+                break  # this participant's block is done (the unused seeds keep the others' seeds unchanged)
             result = run_trial(factory(person), None, "fc", target, obstacle, seed=int(tseed.generate_state(1)[0]),
                                config=cfg)  # fmt: skip
             m = metrics.trial_metrics(result, cfg.control_dt)
+            successes += bool(m.success)
+            used += float(m.completion_time)
             out.append(
                 {
                     "participant": p,
+                    "attempt": i,
                     "target": target,
                     "obstacle": obstacle,
                     "placed": bool(m.placed),
@@ -307,23 +342,28 @@ def simulate_fc(
     return out
 
 
-def fc_summary(protocol: str, trials: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+def fc_summary(protocol: str, trials: Sequence[Mapping[str, Any]], reading: str = "transfer") -> dict[str, float]:
     """The statistics of :data:`FC_TARGETS` from FC trial records (:func:`simulate_fc`, or a study's FC rows).
 
     - ``fc_time_mean_s``, ``fc_time_sd_s``: mean and SD (ddof 1) over participants of each participant's mean
       completion time of the trials that placed the block (a trial that never placed it has no completion time);
+      with ``reading="block-total"``, of each participant's block time instead: the sum of all their attempts'
+      times (failed ones included, a trial that never placed the block counting its end time);
     - dVRK ``fc_success``: the fraction of FC trials that were successful (placed without a failure event);
     - simulation ``fc_success_mean``, ``fc_success_sd``: each participant's success fraction (what the paper's
       3/(failures+3) estimates), its mean and SD over participants.
 
     A statistic that cannot be computed (no participant placed a block; one participant for an SD) is NaN.
     """
-    target = _target(protocol)
+    target = _target(protocol, reading)
     by: dict[Any, list[Mapping[str, Any]]] = {}
     for t in trials:
         by.setdefault(t["participant"], []).append(t)
-    times = [float(np.mean([t["completion_time"] for t in ts if t["placed"]])) for ts in by.values()
-             if any(t["placed"] for t in ts)]  # fmt: skip
+    if reading == "block-total":
+        times = [float(np.sum([t["completion_time"] for t in ts])) for ts in by.values()]
+    else:
+        times = [float(np.mean([t["completion_time"] for t in ts if t["placed"]])) for ts in by.values()
+                 if any(t["placed"] for t in ts)]  # fmt: skip
     rates = [float(np.mean([bool(t["success"]) for t in ts])) for ts in by.values()]
     nan = float("nan")
     out = {
@@ -347,12 +387,14 @@ class CalibrationConfig:
         protocol: ``"dvrk"`` or ``"simulation"``.
         simulations: prior draws simulated to train the posterior estimator.
         people: simulated participants per draw.
-        attempts: FC trials per participant in the simulation protocol.
+        attempts: FC trials per participant in the simulation protocol (``block-total``: the most attempts of a
+            block; the protocol's own cap is 8).
         check_draws: posterior draws simulated again for the posterior predictive check.
         check_people: participants per check draw.
         posterior_samples: posterior samples kept in the result (predictions draw from them).
         seed: seeds the prior draws, the simulations, the estimator's training and the sampling.
-        reading: how the simulation study's FC time is read (:data:`READINGS`); the simulations do not depend on it.
+        reading: how the simulation study's FC time is read (:data:`READINGS`); ``transfer`` and ``block`` share
+            their simulations, ``block-total`` simulates whole FC blocks.
     """
 
     protocol: str = "dvrk"
@@ -525,22 +567,34 @@ def _prior_draws(n: int, seed: int) -> np.ndarray:
     return np.exp(rng.uniform(lo, hi, size=(n, len(KNOBS))))
 
 
-def _sim_item(protocol: str, people: int, attempts: int, item: tuple[int, list[float], int]) -> dict[str, Any]:
+def _design(reading: str) -> str:
+    """What a calibration's simulations are: ``attempts`` (a fixed number of FC trials per participant; the readings
+    ``transfer`` and ``block`` share them) or ``blocks`` (FC blocks until three successes, ``block-total``)."""
+    return "blocks" if reading == "block-total" else "attempts"
+
+
+def _sim_item(protocol: str, people: int, attempts: int, item: tuple[int, list[float], int],
+              reading: str = "transfer") -> dict[str, Any]:  # fmt: skip
     """Backend work item: one parameter draw -> its trials' summary."""
     index, values, seed = item
     theta = dict(zip(_KNOB_NAMES, values, strict=True))
-    trials = simulate_fc(protocol, theta, seed, people=people, attempts=attempts)
-    return {"index": index, "theta": theta, "seed": seed, "stats": fc_summary(protocol, trials), "trials": len(trials)}
+    until = 3 if _design(reading) == "blocks" else 0
+    trials = simulate_fc(protocol, theta, seed, people=people, attempts=attempts, until_successes=until)
+    rec = {"index": index, "theta": theta, "seed": seed, "stats": fc_summary(protocol, trials, reading),
+           "trials": len(trials)}  # fmt: skip
+    if until:
+        rec["design"] = "blocks"
+    return rec
 
 
-def _read_cache(path: Path | None, protocol: str) -> dict[int, dict[str, Any]]:
+def _read_cache(path: Path | None, protocol: str, design: str = "attempts") -> dict[int, dict[str, Any]]:
     if path is None or not path.exists():
         return {}
     out: dict[int, dict[str, Any]] = {}
     for line in path.read_text().splitlines():
         try:
             rec = json.loads(line)
-            if rec.get("protocol") == protocol:
+            if rec.get("protocol") == protocol and rec.get("design", "attempts") == design:
                 out[int(rec["index"])] = rec
         except (ValueError, KeyError, TypeError):
             continue  # a line cut by a crash: that simulation runs again
@@ -630,7 +684,7 @@ def calibrate(
     target = _target(config.protocol, config.reading)
     thetas = _prior_draws(config.simulations, config.seed)
     seeds = [int(s) for s in np.random.SeedSequence([config.seed, 11]).generate_state(config.simulations)]
-    done = _read_cache(cache, config.protocol)
+    done = _read_cache(cache, config.protocol, _design(config.reading))
     todo = [(i, [float(v) for v in thetas[i]], seeds[i]) for i in range(config.simulations)
             if i not in done or done[i].get("seed") != seeds[i]]  # fmt: skip
 
@@ -647,7 +701,7 @@ def calibrate(
     be = backend or make_backend("local")
     try:
         if todo:
-            fn = _sim_call(config.protocol, config.people, config.attempts)
+            fn = _sim_call(config.protocol, config.people, config.attempts, config.reading)
             be.map(fn, todo, desc=f"calibrate {config.protocol}", on_result=lambda _i, rec: keep(rec))
         recs = [done[i] for i in range(config.simulations)]
         x = np.array([[r["stats"][s] for s in target.stats] for r in recs], dtype=float)
@@ -668,7 +722,7 @@ def calibrate(
         check_seeds = [int(s) for s in np.random.SeedSequence([config.seed, 17]).generate_state(config.check_draws)]
         items = [(i, [t[k] for k in _KNOB_NAMES], s) for i, (t, s) in enumerate(zip(check_theta, check_seeds,
                                                                                   strict=True))]  # fmt: skip
-        check = be.map(_sim_call(config.protocol, config.check_people, config.attempts), items,
+        check = be.map(_sim_call(config.protocol, config.check_people, config.attempts, config.reading), items,
                        desc=f"check {config.protocol}")  # fmt: skip
     finally:
         if own:
@@ -693,9 +747,10 @@ def _finite(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
-def _sim_call(protocol: str, people: int, attempts: int) -> Callable[[tuple[int, list[float], int]], dict[str, Any]]:
+def _sim_call(protocol: str, people: int, attempts: int, reading: str = "transfer"
+              ) -> Callable[[tuple[int, list[float], int]], dict[str, Any]]:  # fmt: skip
     """The picklable work function of one simulation (a partial of a module-level function)."""
-    return functools.partial(_sim_item, protocol, people, attempts)
+    return functools.partial(_sim_item, protocol, people, attempts, reading=reading)
 
 
 def plot_calibration(cal: Calibration, out: Path) -> Path:
