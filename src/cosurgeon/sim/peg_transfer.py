@@ -499,16 +499,18 @@ class PegTransferSim:
         m, d = self.model, self.data
         best, name = -1.0, "unknown"
         f6 = np.empty(6)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom[0]), int(c.geom[1])
-            other = g2 if g1 in self._tool_geoms else g1 if g2 in self._tool_geoms else None
+        force = f6[:3]
+        tool = self._tool_geoms
+        # The geom pairs of all contacts at once: a per-contact d.contact[i] wrapper costs more than the scan itself.
+        for i, (g1, g2) in enumerate(d.contact.geom[: d.ncon].tolist()):
+            other = g2 if g1 in tool else g1 if g2 in tool else None
             if other is None:
                 continue
             mujoco.mj_contactForce(m, d, i, f6)
-            f = float(np.linalg.norm(f6[:3]))
+            f = math.sqrt(force.dot(force))  # = np.linalg.norm(force)
             if f > best:
-                best, name = f, self._world_geoms.get(other, m.geom(other).name)
+                world = self._world_geoms.get(other)
+                best, name = f, world if world is not None else m.geom(other).name
         return "obstacle" if name.startswith("obstacle") else ("peg" if name.startswith("peg") else name)
 
     def peg_under_block(self) -> int | None:
