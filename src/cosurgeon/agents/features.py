@@ -55,6 +55,8 @@ def task_features(obs: NDArray[np.floating]) -> NDArray[np.float32]:
         (17,) or (N, 17) float32.
     """
     o = np.asarray(obs, dtype=np.float64)
+    if o.shape == (19,):
+        return _task_features_one(o)
     single = o.ndim == 1
     o = np.atleast_2d(o)
     if o.shape[1] != 19:
@@ -80,3 +82,44 @@ def task_features(obs: NDArray[np.floating]) -> NDArray[np.float32]:
         axis=1,
     ).astype(np.float32)
     return f[0] if single else f
+
+
+_TIP_Z = OBS_LAYOUT["tip_pos"].start + 2
+_TIP_YAW = OBS_LAYOUT["tip_yaw"].start
+_JAW = OBS_LAYOUT["jaw"].start
+_BLOCK = OBS_LAYOUT["block_pos"].start
+_QUAT = OBS_LAYOUT["block_quat"].start
+_TAB = OBS_LAYOUT["block_rel"].start
+_GOAL = OBS_LAYOUT["goal_pos"].start
+_GRASPED = OBS_LAYOUT["grasped"].start
+
+
+def _task_features_one(o: NDArray[np.float64]) -> NDArray[np.float32]:
+    """:func:`task_features` of one (19,) float64 observation, on plain floats (once per control tick).
+
+    The same operations in the same order as the batch path: the arithmetic is IEEE double either way, and the
+    transcendental functions (``tanh``, ``arctan2``) are still numpy's, so the result is bit-identical.
+    """
+    v = o.tolist()
+    tab = v[_TAB : _TAB + 3]
+    bx, by, bz = v[_BLOCK : _BLOCK + 3]
+    gx, gy, gz = v[_GOAL : _GOAL + 3]
+    goal = [gx - bx, gy - by, gz - bz]
+    w, x, y, z = v[_QUAT : _QUAT + 4]
+    yaw_err = float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))) - v[_TIP_YAW]
+    yaw_err = (yaw_err + math.pi / 2) % math.pi - math.pi / 2
+    fine = np.tanh(np.array([c / _FINE for c in tab + goal])).tolist()
+    return np.array(
+        [
+            *(c / _COARSE for c in tab),
+            *fine[:3],
+            *(c / _COARSE for c in goal),
+            *fine[3:],
+            yaw_err / (math.pi / 2),
+            v[_JAW],
+            v[_GRASPED],
+            (v[_TIP_Z] - _HEIGHT0) / _HEIGHT0,
+            (bz - _HEIGHT0) / _HEIGHT0,
+        ],
+        dtype=np.float32,
+    )
