@@ -154,6 +154,9 @@ class GoalDispatchPolicy:
         from cosurgeon.envs.observation import OBS_LAYOUT
 
         self._goal_slice = OBS_LAYOUT["goal_pos"]
+        # The last goal seen and its agent: the goal peg is fixed within a trial, so the choice is made once per
+        # goal (one tuple, so that a rollout thread sharing this stateless policy reads a consistent pair).
+        self._last: tuple[bytes | None, int] = (None, -1)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, {len(self.agents)} agents)"
@@ -166,7 +169,13 @@ class GoalDispatchPolicy:
     def agent_for(self, obs: NDArray[np.floating]) -> int:
         """Index into :attr:`agents` of the agent trained for the goal peg that ``obs`` shows."""
         goal = np.asarray(obs, dtype=float)[self._goal_slice]
-        return int(np.argmin(np.linalg.norm(self.goals - goal, axis=1)))
+        key = goal.tobytes()
+        last = self._last
+        if last[0] == key:
+            return last[1]
+        index = int(np.argmin(np.linalg.norm(self.goals - goal, axis=1)))
+        self._last = (key, index)
+        return index
 
     def act(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
         """The action of the agent trained for the observed goal peg."""
