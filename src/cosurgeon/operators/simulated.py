@@ -425,8 +425,18 @@ class _Trial:
     wait_until: float = -math.inf  # planning / re-look pause: no new sub-movement before this [s]
 
 
+def _norm(v: Vec) -> float:
+    """``float(np.linalg.norm(v))``, bit for bit, without numpy's per-call overhead on (3,) vectors.
+
+    For a float64 vector numpy computes the norm as ``sqrt(v.dot(v))``; so does this. Other arrays go to numpy.
+    """
+    if v.dtype == np.float64 and v.ndim == 1:
+        return math.sqrt(v.dot(v))
+    return float(np.linalg.norm(v))
+
+
 def _unit(v: Vec) -> Vec:
-    n = float(np.linalg.norm(v))
+    n = _norm(v)
     return v / n if n > 0 else v
 
 
@@ -444,7 +454,7 @@ def _fraction_inside(h: Vec, d: Vec, radius: float) -> float:
 
 
 def _angle(u: Vec, v: Vec) -> float:
-    nu, nv = float(np.linalg.norm(u)), float(np.linalg.norm(v))
+    nu, nv = _norm(u), _norm(v)
     if nu <= 0 or nv <= 0:
         return 0.0
     return math.acos(max(-1.0, min(1.0, float(u @ v) / (nu * nv))))
@@ -615,7 +625,7 @@ class SimulatedSurgeon:
         hole_bottom = block[2] - lay.block_half_height
         hidden = context.obstacle == "visual" and context.target == "close"
         goal_sd = p.perception_sd * tr.goal_scale * (p.occlusion_factor if hidden else 1.0)
-        d_goal = float(np.linalg.norm(goal - np.array([block[0], block[1], hole_bottom])))
+        d_goal = _norm(goal - np.array([block[0], block[1], hole_bottom]))
         on_goal = (
             float(np.hypot(block[0] - goal[0], block[1] - goal[1])) < lay.hole_half_width - lay.peg_radius
             and hole_bottom < goal[2] - 0.002
@@ -626,7 +636,7 @@ class SimulatedSurgeon:
             jaw=float(obs[_S["jaw"]][0]),
             block=block,
             tab=tab,
-            tab_seen=self._seen(tab, tr.tab_unit, p.perception_sd * tr.tab_scale, float(np.linalg.norm(tab - tip))),
+            tab_seen=self._seen(tab, tr.tab_unit, p.perception_sd * tr.tab_scale, _norm(tab - tip)),
             goal_seen=self._seen(goal, tr.goal_unit, goal_sd, d_goal),
             grasped=grasped,
             yaw_goal=yaw_goal,
@@ -733,9 +743,9 @@ class SimulatedSurgeon:
         self._ensure_route(s)
         ph = tr.phase
         if ph in ("approach", "transfer"):
-            while len(tr.route) > 1 and np.linalg.norm(tr.route[0] - s.tip) < p.via_tolerance:
+            while len(tr.route) > 1 and _norm(tr.route[0] - s.tip) < p.via_tolerance:
                 tr.route.pop(0)
-            final_ok = len(tr.route) == 1 and np.linalg.norm(tr.route[0] - s.tip) < 2.0 * p.tolerance
+            final_ok = len(tr.route) == 1 and _norm(tr.route[0] - s.tip) < 2.0 * p.tolerance
             if ph == "approach":
                 tab_xy = float(np.hypot(*(s.tab_seen[:2] - s.tip[:2])))
                 # After two missed grasps in a row it backs off: up to above the tab, and down again from there.
@@ -749,7 +759,7 @@ class SimulatedSurgeon:
             elif final_ok:
                 self._enter("align", s, t)
         elif ph == "descend":
-            if np.linalg.norm(self._grasp_point(s) - s.tip) < p.tolerance:
+            if _norm(self._grasp_point(s) - s.tip) < p.tolerance:
                 self._enter("grasp", s, t)
                 self.stats.grasp_attempts += 1
         elif ph == "grasp":
@@ -762,10 +772,10 @@ class SimulatedSurgeon:
                 tr.missed_grasps = 0
                 self._enter("transfer", s, t)
         elif ph == "align":
-            if np.linalg.norm(self._over_goal(s, 0.004) - s.tip) < p.tolerance:
+            if _norm(self._over_goal(s, 0.004) - s.tip) < p.tolerance:
                 self._enter("lower", s, t)
         elif ph == "lower":
-            if np.linalg.norm(self._over_goal(s, -self.cfg.insert_depth) - s.tip) < p.tolerance:
+            if _norm(self._over_goal(s, -self.cfg.insert_depth) - s.tip) < p.tolerance:
                 self._enter("release", s, t)
                 self.stats.place_attempts += 1
         elif ph == "release":
@@ -778,7 +788,7 @@ class SimulatedSurgeon:
         elif (
             ph == "retreat"
             and tr.retreat_target is not None
-            and np.linalg.norm(tr.retreat_target - s.tip) < p.via_tolerance
+            and _norm(tr.retreat_target - s.tip) < p.via_tolerance
         ):
             self._enter("done", s, t)
 
@@ -793,7 +803,7 @@ class SimulatedSurgeon:
         elif ph == "transfer":
             self._enter("align", s, t)
         elif ph == "descend":
-            if np.linalg.norm(self._grasp_point(s) - s.tip) < 0.003:  # blocked by the block: close the jaws here
+            if _norm(self._grasp_point(s) - s.tip) < 0.003:  # blocked by the block: close the jaws here
                 self._enter("grasp", s, t)
                 self.stats.grasp_attempts += 1
             else:
@@ -821,12 +831,12 @@ class SimulatedSurgeon:
     def _motion_seen(self, s: _Scene, context: OperatorContext, dt: float) -> Vec | None:
         """The tool motion the surgeon attributes to the agent [m/s], or None if nothing moves."""
         v = np.asarray(context.agent_velocity, dtype=np.float64).reshape(-1)
-        if v.shape == (3,) and np.all(np.isfinite(v)) and float(np.linalg.norm(v)) > _V_MIN:
+        if v.shape == (3,) and np.all(np.isfinite(v)) and _norm(v) > _V_MIN:
             return v
         tr = self._trial
         if tr.tip_prev is not None and tr.t_prev is not None and context.time > tr.t_prev:
             vt: Vec = (s.tip - tr.tip_prev) / (context.time - tr.t_prev)
-            if float(np.linalg.norm(vt)) > _V_MIN:
+            if _norm(vt) > _V_MIN:
                 return vt
         return None
 
@@ -855,7 +865,7 @@ class SimulatedSurgeon:
             return False
         wp, _ = target
         goal = self._stage_goal(s)
-        dist = float(np.linalg.norm(goal - s.tip))
+        dist = _norm(goal - s.tip)
         if dist < 3.0 * p.tolerance:
             tr.best_dist = None
             return False
@@ -885,7 +895,7 @@ class SimulatedSurgeon:
         d = self.params.takeover_distance
         if s.grasped:
             return float(np.hypot(*(s.block[:2] - s.goal_seen[:2]))) < d
-        return float(np.linalg.norm(s.tab_seen - s.tip)) < d or self._trial.phase in ("release", "retreat", "done")
+        return _norm(s.tab_seen - s.tip) < d or self._trial.phase in ("release", "retreat", "done")
 
     def _supervise(self, s: _Scene, context: OperatorContext, t: float, dt: float) -> tuple[bool, bool]:
         """(act now, without a further reaction delay) under supervision."""
@@ -943,7 +953,7 @@ class SimulatedSurgeon:
         tr, p = self._trial, self.params
         if st.tip_from is None or st.tool_disp is None or context.mode not in ("sup", "seg-s") or tr.took_over:
             return
-        planned = float(np.linalg.norm(st.tool_disp))
+        planned = _norm(st.tool_disp)
         if planned < 1e-4:
             return
         ratio = float((s.tip - st.tip_from) @ st.tool_disp) / (planned * planned)
@@ -990,7 +1000,7 @@ class SimulatedSurgeon:
         else:
             wp, tol = target
         err = wp - s.tip
-        dist = float(np.linalg.norm(err))
+        dist = _norm(err)
         if dist < 0.5 * tol and yaw_d == 0.0:
             tr.next_decision = t + p.reaction_time
             return
@@ -998,7 +1008,7 @@ class SimulatedSurgeon:
         hand_d = err / (scale * gain)
         h = tr.plan + tr.noise_pos
         frac = _fraction_inside(h, hand_d, p.workspace_radius)
-        hand_len = float(np.linalg.norm(hand_d))
+        hand_len = _norm(hand_d)
         if frac < 1.0 and frac * hand_len < p.min_stroke_fraction * p.workspace_radius:
             self._start_clutch(h, hand_d, t)
             return
@@ -1011,7 +1021,7 @@ class SimulatedSurgeon:
             else:
                 tr.attempt_key, tr.attempts = key, 1
         disp = hand_d * frac
-        d_hand = float(np.linalg.norm(disp))
+        d_hand = _norm(disp)
         duration = max(
             fitts_movement_time(dist * frac, 2.0 * tol, p.fitts_a, p.fitts_b),
             1.875 * d_hand / p.max_hand_speed,  # the peak speed of a minimum-jerk move is 1.875 D / T
@@ -1028,7 +1038,7 @@ class SimulatedSurgeon:
         tr, p = self._trial, self.params
         home_target = -p.recentre_fraction * p.workspace_radius * _unit(hand_d)
         disp = home_target - h
-        d = float(np.linalg.norm(disp))
+        d = _norm(disp)
         duration = max(fitts_movement_time(d, _RECENTRE_WIDTH, p.fitts_a, p.fitts_b), 1.875 * d / p.max_hand_speed, 0.1)
         start = t + p.clutch_dwell
         tr.stroke = _Stroke(start, duration, tr.plan.copy(), disp, 0.0, True, start + duration + p.clutch_dwell)
@@ -1044,7 +1054,7 @@ class SimulatedSurgeon:
             if t >= st.t_start:
                 sv, dsv, _ = minimum_jerk((t - st.t_start) / st.duration)
                 tr.plan = st.h_from + sv * st.disp
-                speed = float(np.linalg.norm(st.disp)) * dsv / st.duration
+                speed = _norm(st.disp) * dsv / st.duration
                 dyaw = st.yaw_total * (sv - st.s_prev)
                 st.s_prev = sv
             clutch = st.clutched and t < st.t_release - 1e-9
