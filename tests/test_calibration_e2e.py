@@ -39,6 +39,26 @@ def test_calibrate_predict_and_power(tmp_path: Path, capsys: pytest.CaptureFixtu
     db = pred / "predict-dvrk-calibrated.db"
     assert db.is_file()
 
+    # Studies already run stand in for variants (as cosurgeon reproduce passes its own calibrated study): the
+    # prediction uses all their people, the interval the first `participants`; nothing is simulated again.
+    from cosurgeon.study.predict import VARIANTS, predict, summarise_study
+    from cosurgeon.study.storage import StudyDB
+
+    chosen = [v for v in VARIANTS if v.name in ("calibrated", "no-pedal-in-sup")]
+    given = {"calibrated": db, "no-pedal-in-sup": pred / "predict-dvrk-no-pedal-in-sup.db"}
+    again = predict(tmp_path / "again", "dvrk", 2, calibration=str(out), variants=chosen, given=given)
+    assert not list((tmp_path / "again").glob("*.db")) and again["prediction_participants"] == 3
+    with StudyDB.open(db, create=False) as sdb:
+        rows = list(sdb.trials())
+    fc = again["predictions"]["fc"]["success"]
+    assert fc["prediction"] == summarise_study(rows)["fc"]["success"]
+    assert fc["variants"]["calibrated"] == summarise_study(rows, participants=2)["fc"]["success"]
+    with pytest.raises(Exception, match="fewer than the 5"):
+        predict(tmp_path / "again", "dvrk", 5, calibration=str(out), variants=chosen, given=given)
+    with pytest.raises(Exception, match="does not exist"):
+        predict(tmp_path / "again", "dvrk", 2, calibration=str(out), variants=chosen,
+                given={"calibrated": tmp_path / "nope.db"})  # fmt: skip
+
     argv = ["study", "power", "--db", str(db), "--participants", "3,6", "--repeats", "20", "--out",
             str(tmp_path / "power"), "--json"]  # fmt: skip
     assert main(argv) == 0

@@ -28,6 +28,14 @@ def test_quick_reproduce_end_to_end_and_resume(tmp_path: Path) -> None:
         assert study_status(out / db)["complete"]
     index = (out / "report" / "index.html").read_text()
     assert "human data from the paper" in index and "simulated operators" in index
+    # The calibrated studies are the predictions; one variant at one participant gives each its interval.
+    assert rec["config"]["surgeons"] == "calibrated"
+    assert index.count("predictions from the FC-only calibration") == 2
+    for study, n in (("simulation", 2), ("dvrk", 3)):
+        pred = json.loads((out / "predictions" / f"predictions-{study}.json").read_text())
+        assert pred["prediction_participants"] == n and pred["participants"] == 1
+        assert set(pred["variants"]) == {"calibrated", "no-pedal-in-sup"}
+        assert not (out / "predictions" / f"predict-{study}-calibrated.db").exists()  # the study itself
     for study in ("simulation", "dvrk"):
         assert (out / "report" / study / "report.html").is_file()
         assert (out / "report" / study / "modes.png").stat().st_size > 10_000
@@ -49,6 +57,9 @@ def test_config_is_checked() -> None:
     with pytest.raises(ConfigError, match="dvrk_agent"):
         ReproduceConfig(dvrk_agent="ppo")
     assert ReproduceConfig.quick_budget().n_starts == 40
+    assert ReproduceConfig().surgeons == "calibrated" and ReproduceConfig().predict_participants > 0
+    with pytest.raises(ConfigError, match="unknown prediction variant"):
+        ReproduceConfig(predict_variants=("posterior-9",))
 
 
 def test_an_interrupted_run_is_held_to_its_settings(tmp_path: Path) -> None:
@@ -61,7 +72,7 @@ def test_an_interrupted_run_is_held_to_its_settings(tmp_path: Path) -> None:
 
     def stop_after_demos(line: str) -> None:
         lines.append(line)
-        if line.startswith("[2/6]"):
+        if line.startswith("[2/7]"):
             raise KeyboardInterrupt  # Ctrl-C while the agents load
 
     with pytest.raises(KeyboardInterrupt):

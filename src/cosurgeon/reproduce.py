@@ -12,10 +12,16 @@ continue from their first unfinished trial):
    in the paper;
 5. ``study-dvrk.db``: the dVRK study (III-A) with simulated participants and the tGAIL agent, as in the paper; its
    close-peg trials go to the close-peg tGAIL (:class:`~cosurgeon.agents.registry.GoalDispatchPolicy`);
-6. ``report/``: one report per study (:func:`~cosurgeon.study.report.write_report`) and ``report/index.html``, which
-   puts our simulated results beside the paper's published human results (:data:`PAPER`), labelled as such.
+6. ``predictions/``: both studies simulated again under each assumption that the paper's FC data cannot calibrate
+   (:data:`PREDICT_VARIANTS`, :mod:`cosurgeon.study.predict`) with the studies' first ``predict_participants``
+   people, which gives every SUP, SEG-S and SEG-A result an interval;
+7. ``report/``: one report per study (:func:`~cosurgeon.study.report.write_report`) and ``report/index.html``, which
+   puts our simulated results and the predictions beside the paper's published human results (:data:`PAPER`),
+   labelled as such.
 
-Every number comes from the simulation; :data:`PAPER` is only shown next to it.
+The simulated people are, by default, calibrated on the paper's manual-control (FC) numbers only (the shipped
+calibrations of :mod:`cosurgeon.study.calibration`), so the other modes' results are predictions, not fits. Every
+number comes from the simulation; :data:`PAPER` is only shown next to it.
 """
 
 from __future__ import annotations
@@ -36,7 +42,12 @@ from cosurgeon.errors import ConfigError, CosurgeonError
 if TYPE_CHECKING:
     from cosurgeon.backend import Backend
 
-__all__ = ["PAPER", "ReproduceConfig", "reproduce"]
+__all__ = ["PAPER", "PREDICT_VARIANTS", "ReproduceConfig", "reproduce"]
+
+#: The prediction variants ``cosurgeon reproduce`` runs by default: the assumptions that no FC data can calibrate
+#: (pedal use in SUP, eq. (2)'s thresholds, the agent's speed). The posterior draws (``posterior-1``, ``posterior-2``)
+#: re-run every mode and are left to ``--predict-variants`` and ``cosurgeon study predict``, for the time budget.
+PREDICT_VARIANTS: tuple[str, ...] = ("no-pedal-in-sup", "d-half", "d-double", "agent-slow", "agent-fast")
 
 #: The paper's published results (human participants), shown beside ours and never used to compute anything.
 PAPER: dict[str, Any] = {
@@ -91,16 +102,18 @@ class ReproduceConfig:
     (:func:`cosurgeon.backend.make_backend`)."""
     address: str | None = None
     """With ``backend="ray"``: a running Ray cluster to join; None starts a local Ray."""
-    surgeons: str = "documented"
-    """``documented``: the uncalibrated population of :mod:`cosurgeon.operators.population` (the default: the
-    calibrated people are slower, and a whole calibrated run has not been measured inside the 15-minute budget yet);
-    ``calibrated``: each study's simulated people come from the shipped calibration of its protocol, fitted to the
-    paper's manual-control (FC) data only (:mod:`cosurgeon.study.calibration`)."""
-    predict_participants: int = 0
-    """Participants per variant of the predictions step (:mod:`cosurgeon.study.predict`, calibrated surgeons, the
-    dVRK study); 0 skips the step. ``cosurgeon study predict`` runs it alone, for either protocol."""
-    predict_variants: tuple[str, ...] = ()
-    """The variants of the predictions step; empty: all of :data:`cosurgeon.study.predict.VARIANTS`."""
+    surgeons: str = "calibrated"
+    """``calibrated`` (the default): each study's simulated people come from the shipped calibration of its protocol,
+    fitted to the paper's manual-control (FC) data only (:mod:`cosurgeon.study.calibration`), so that the studies'
+    SUP, SEG-S and SEG-A results are predictions; ``documented``: the uncalibrated population of
+    :mod:`cosurgeon.operators.population`."""
+    predict_participants: int = 4
+    """Participants per variant of the predictions step (:mod:`cosurgeon.study.predict`): both studies are simulated
+    again under each of ``predict_variants`` with this many calibrated participants (the studies' first ones), which
+    gives each prediction its interval; 0 skips the step. ``cosurgeon study predict`` runs it alone."""
+    predict_variants: tuple[str, ...] = PREDICT_VARIANTS
+    """The variants of the predictions step (besides ``calibrated``, which is the study itself when the surgeons are
+    calibrated); empty: all of :data:`cosurgeon.study.predict.VARIANTS`."""
 
     def __post_init__(self) -> None:
         for name in ("n_demos", "n_starts", "sim_participants", "dvrk_participants", "workers"):
@@ -126,14 +139,17 @@ class ReproduceConfig:
     @classmethod
     def quick_budget(cls, **overrides: Any) -> ReproduceConfig:
         """The ``--quick`` settings: 40 starts, 2 simulation-study and 3 dVRK-study participants, the protocols' own
-        trial limits. (A shorter limit would make quick runs slower, not faster: the simulation protocol repeats a
-        block until three successful transfers, so every censored trial costs another attempt.)"""
+        trial limits, and one prediction variant (no pedal in SUP) with one participant. (A shorter limit would make
+        quick runs slower, not faster: the simulation protocol repeats a block until three successful transfers, so
+        every censored trial costs another attempt.)"""
         base: dict[str, Any] = {
             "quick": True,
             "n_starts": 40,
             "sim_participants": 2,
             "dvrk_participants": 3,
             "time_limit": None,
+            "predict_participants": 1,
+            "predict_variants": ("no-pedal-in-sup",),
         }
         base.update(overrides)
         return cls(**base)
@@ -254,22 +270,28 @@ def _study(
 
 
 def _predictions(
-    out: Path, cfg: ReproduceConfig, agents: dict[str, str], specs: dict[str, str], say: Callable[[str], None]
+    out: Path,
+    cfg: ReproduceConfig,
+    agents: dict[str, str],
+    studies: dict[str, Path],
+    say: Callable[[str], None],
 ) -> dict[str, Any]:
     """The out-of-sample predictions of both studies (:func:`cosurgeon.study.predict.predict`), written to
-    ``out/predictions-<protocol>.json``."""
+    ``out/predictions-<protocol>.json``. With calibrated surgeons (and the protocols' own time limits) each study is
+    itself the ``calibrated`` variant: its prediction uses all its participants, the interval its first
+    ``predict_participants``."""
     from cosurgeon.provenance import write_json
     from cosurgeon.study.predict import VARIANTS, predict
 
     chosen = [v for v in VARIANTS if not cfg.predict_variants or v.name in ("calibrated", *cfg.predict_variants)]
+    own = cfg.surgeons == "calibrated" and cfg.time_limit is None
     result: dict[str, Any] = {}
     with _study_backend(cfg) as backend:
-        # The dVRK study only: the simulation study's calibrated people take minutes per trial (cosurgeon study
-        # predict --protocol simulation runs it).
-        for protocol in ("dvrk",):
-            agent = agents[protocol]
-            res = predict(out, protocol, cfg.predict_participants, cfg.seed, None, specs.get(agent, agent), chosen,
-                          backend, progress=True)  # fmt: skip
+        for protocol, participants in (("simulation", cfg.sim_participants), ("dvrk", cfg.dvrk_participants)):
+            given = {"calibrated": studies[protocol]} if own else {}
+            k = min(cfg.predict_participants, participants) if own else cfg.predict_participants
+            res = predict(out, protocol, k, cfg.seed, None, agents[protocol], chosen, backend, progress=True,
+                          given=given)  # fmt: skip
             write_json(out / f"predictions-{protocol}.json", res)
             result[protocol] = res
             for d in res["disagreements"]:
@@ -356,9 +378,10 @@ def reproduce(out: Path, cfg: ReproduceConfig, say: Callable[[str], None] = prin
 
     predictions: dict[str, Any] = {}
     if cfg.predict_participants > 0:
-        t = step(6, f"predictions ({cfg.predict_participants} calibrated participants per variant)")
-        predictions = _predictions(out / "predictions", cfg, {"simulation": cfg.sim_agent, "dvrk": dvrk_spec}, specs,
-                                   say)  # fmt: skip
+        t = step(6, f"predictions ({cfg.predict_participants} calibrated participants per variant, "
+                    f"{len(cfg.predict_variants) or 'all'} variants)")  # fmt: skip
+        agents_of = {"simulation": specs.get(cfg.sim_agent, cfg.sim_agent), "dvrk": dvrk_spec}
+        predictions = _predictions(out / "predictions", cfg, agents_of, {"simulation": sim_db, "dvrk": dvrk_db}, say)
         seconds["predictions"] = time.perf_counter() - t
 
     t = step(steps, "report")
@@ -454,8 +477,10 @@ def _index_html(record: dict[str, Any], gen: dict[str, Any], reports: dict[str, 
         median = ", ".join(f"{k} {v:.2f}" for k, v in res["calibration"]["median"].items())
         blocks.append(
             f"<h2>{esc(study)} study: predictions from the FC-only calibration</h2>"
-            f"<p>Surgeons calibrated on the paper's FC numbers only ({esc(median)}); {res['participants']} "
-            "participants per variant. The interval spans the variants: "
+            f"<p>Surgeons calibrated on the paper's FC numbers only ({esc(median)}; reading of the paper's times: "
+            f"{esc(str(res['calibration'].get('reading', 'transfer')))}). The prediction comes from "
+            f"{res.get('prediction_participants', res['participants'])} calibrated participants; the interval spans "
+            f"it and the variants, {res['participants']} participants each (the same first people): "
             f"{esc('; '.join(f'{k}: {v}' for k, v in res['variants'].items()))}. Highlighted rows: the paper's value "
             "lies outside the interval.</p><table><tr><th>mode</th><th>metric</th><th>predicted</th><th>interval</th>"
             f"<th>paper</th></tr>{''.join(prow)}</table>"

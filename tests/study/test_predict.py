@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from cosurgeon.study.predict import VARIANTS, _paper_values, summarise_study
+from cosurgeon.study.predict import BLOCK_METRIC, VARIANTS, _paper_values, summarise_study
 
 
 def _row(p: int, mode: str, t: float, placed: bool = True, success: bool = True, hand: float = 0.1,
@@ -21,7 +21,7 @@ def test_summary_follows_the_documented_definitions() -> None:
     ]  # fmt: skip
     s = summarise_study(rows)
     assert s["fc"]["completion_time_s"] == pytest.approx((80.0 + 100.0) / 2)  # the censored trial has no time
-    assert s["fc"]["success"] == pytest.approx(2 / 3)
+    assert s["fc"]["success"] == pytest.approx((1 / 2 + 1) / 2)  # the mean over participants of their rates
     # hand path: participant 0 FC mean 0.3, 1: 0.2; SUP 0.1 and 0.05 -> 0.075 / 0.25
     assert s["sup"]["human_input_ratio"] == pytest.approx(0.075 / 0.25)
     assert s["fc"]["human_input_ratio"] == pytest.approx(1.0)
@@ -39,3 +39,30 @@ def test_paper_values_are_for_display() -> None:
     dvrk = _paper_values("dvrk")
     assert dvrk["sup"]["completion_time_s"] == 62.9 and dvrk["fc"]["human_input_ratio"] == 1.0
     assert _paper_values("simulation")["fc"]["success"] == pytest.approx(0.597)
+
+
+def test_block_time_counts_every_attempt_and_success_is_the_papers_rate() -> None:
+    """A block repeated until three successes: the block time sums all its attempts, failed and censored ones
+    included, and the success is 3 / (failures + 3) per participant, averaged over participants."""
+    rows = [
+        _row(0, "fc", 50.0), _row(0, "fc", 70.0, success=False), _row(0, "fc", 600.0, placed=False, success=False),
+        _row(0, "fc", 40.0), _row(0, "fc", 60.0),
+        _row(1, "fc", 30.0), _row(1, "fc", 30.0), _row(1, "fc", 30.0),
+    ]  # fmt: skip
+    s = summarise_study(rows, blocks=True)["fc"]
+    assert s[BLOCK_METRIC] == pytest.approx((820.0 + 90.0) / 2)
+    assert s["success"] == pytest.approx((3 / 5 + 1.0) / 2)
+    assert BLOCK_METRIC not in summarise_study(rows)["fc"]
+
+
+def test_a_subset_of_participants_is_the_first_ones() -> None:
+    rows = [_row(0, "fc", 10.0), _row(1, "fc", 20.0), _row(2, "fc", 90.0)]
+    assert summarise_study(rows, participants=2)["fc"]["completion_time_s"] == pytest.approx(15.0)
+    assert summarise_study(rows)["fc"]["completion_time_s"] == pytest.approx(40.0)
+
+
+def test_the_papers_simulation_times_sit_beside_the_metric_of_the_calibrations_reading() -> None:
+    transfer = _paper_values("simulation", "transfer")["fc"]
+    block = _paper_values("simulation", "block-total")["fc"]
+    assert transfer["completion_time_s"] == 305.9 and BLOCK_METRIC not in transfer
+    assert block[BLOCK_METRIC] == 305.9 and "completion_time_s" not in block

@@ -122,15 +122,22 @@ def stats(csv_path: Path, dv: str, within: str, subject: str, control: str | Non
 @click.option(
     "--surgeons",
     type=click.Choice(["calibrated", "documented"]),
-    default="documented",
+    default="calibrated",
     show_default=True,
-    help="Simulated people: the documented (uncalibrated) population, or calibrated on the paper's FC data only.",
+    help="Simulated people: calibrated on the paper's FC data only (the shipped calibrations), or the documented "
+    "(uncalibrated) population.",
 )
 @click.option(
     "--predict-participants",
     type=click.IntRange(min=0),
     default=None,
-    help="Calibrated participants per prediction variant of the dVRK study [0: no predictions step].",
+    help="Calibrated participants per prediction variant, both studies [4; --quick 1; 0: no predictions step].",
+)
+@click.option(
+    "--predict-variants",
+    default=None,
+    help="Comma-separated prediction variants (see `cosurgeon study predict`) [default: no-pedal-in-sup, d-half, "
+    "d-double, agent-slow, agent-fast].",
 )
 @backend_options("Processes for the training, the generalisation test and the studies (the studies run locally)")
 def reproduce(
@@ -143,6 +150,7 @@ def reproduce(
     dvrk_participants: int | None,
     surgeons: str,
     predict_participants: int | None,
+    predict_variants: str | None,
     backend: str,
     workers: int | None,
     address: str | None,
@@ -161,6 +169,8 @@ def reproduce(
         "address": address,
         "surgeons": surgeons,
     }
+    if predict_variants is not None:
+        overrides["predict_variants"] = tuple(v.strip() for v in predict_variants.split(",") if v.strip())
     for key, value in (
         ("n_starts", n_starts),
         ("sim_participants", sim_participants),

@@ -12,10 +12,24 @@ Metrics, per mode, from each variant's study database (test trials):
 
 - ``completion_time_s``: mean over participants of their mean completion time of the trials that placed the block
   (the paper's per-participant analysis; censored trials have no completion time);
-- ``success``: the fraction of trials that were successful (placed without a failure event);
+- ``success``: the mean over participants of the fraction of their trials that were successful (placed without a
+  failure event). In a block of the simulation protocol this is the paper's "success rate = 3 / (failures + 3)"
+  (:func:`cosurgeon.study.metrics.success_rate`); in the dVRK protocol every participant has the same number of
+  trials per mode, so it is also the fraction of all trials;
 - ``human_input_ratio``: the mean over participants of human input (hand path) divided by the mean under FC over the
   same participants (the paper's human input has no unit; only ratios compare);
-- ``clutch_time_s``: the mean clutch time per trial.
+- ``clutch_time_s``: the mean clutch time per trial;
+- ``block_time_s`` (protocols with blocks repeated until three successes: the simulation study): the mean over
+  participants of the time they took to complete each mode's block, every attempt included ("The participants were
+  required to complete three successful peg transfers with each controller", II-C; an attempt that never placed the
+  block counts the time it ran). The paper's simulation-study completion times are shown beside this metric when the
+  calibration read them that way (``block-total``, :data:`cosurgeon.study.calibration.READINGS`), else beside
+  ``completion_time_s``.
+
+The study that gives the prediction may be larger than the variants (``cosurgeon reproduce`` passes its own
+calibrated study, with the paper's participant count): the participants of a smaller study with the same seed are the
+first ones of the larger (:func:`cosurgeon.study.runner.run_study`), so the interval compares the variants with the
+calibrated defaults over the same first ``participants`` people, and the prediction itself uses all of them.
 """
 
 from __future__ import annotations
@@ -38,6 +52,8 @@ if TYPE_CHECKING:
 __all__ = ["METRICS", "VARIANTS", "Variant", "predict", "summarise_study"]
 
 METRICS = ("completion_time_s", "success", "human_input_ratio", "clutch_time_s")
+#: The extra metric of protocols whose blocks repeat attempts until three successes.
+BLOCK_METRIC = "block_time_s"
 
 
 @dataclass(frozen=True)
@@ -73,17 +89,25 @@ VARIANTS: tuple[Variant, ...] = (
 )
 
 
-def summarise_study(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float | None]]:
-    """``{mode: {metric: value}}`` (:data:`METRICS`) from a study's trial rows; None where it cannot be computed."""
+def summarise_study(
+    rows: Sequence[Mapping[str, Any]], blocks: bool = False, participants: int | None = None
+) -> dict[str, dict[str, float | None]]:
+    """``{mode: {metric: value}}`` (:data:`METRICS`, and :data:`BLOCK_METRIC` with ``blocks``) from a study's trial
+    rows; None where it cannot be computed. ``participants``: only the first that many (indices below it)."""
     from cosurgeon.study.metrics import ratios_to_control
 
     tests = [r for r in rows if r.get("phase") == "test"]
+    if participants is not None:
+        tests = [r for r in tests if int(r["participant"]) < participants]
     modes = sorted({str(r["mode"]) for r in tests})
     per: dict[Any, dict[str, dict[str, list[float]]]] = {}
     for r in tests:
-        cell = per.setdefault(r["participant"], {}).setdefault(str(r["mode"]), {"t": [], "h": []})
+        cell = per.setdefault(r["participant"], {}).setdefault(str(r["mode"]), {"t": [], "h": [], "all": [], "ok": []})
         if r.get("placed") and r.get("completion_time") is not None:
             cell["t"].append(float(r["completion_time"]))
+        if r.get("completion_time") is not None:
+            cell["all"].append(float(r["completion_time"]))
+        cell["ok"].append(float(bool(r.get("success"))))
         if r.get("hand_path") is not None and math.isfinite(float(r["hand_path"])):
             cell["h"].append(float(r["hand_path"]))
     hand = {p: {m: float(np.mean(c["h"])) for m, c in cells.items() if c["h"]} for p, cells in per.items()}
@@ -95,25 +119,31 @@ def summarise_study(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, fl
     for m in modes:
         sub = [r for r in tests if str(r["mode"]) == m]
         times = [float(np.mean(c[m]["t"])) for c in per.values() if m in c and c[m]["t"]]
+        rates = [float(np.mean(c[m]["ok"])) for c in per.values() if m in c and c[m]["ok"]]
         clutch = [float(r["clutch_time"]) for r in sub if r.get("clutch_time") is not None]
         out[m] = {
             "completion_time_s": float(np.mean(times)) if times else None,
-            "success": float(np.mean([bool(r.get("success")) for r in sub])) if sub else None,
+            "success": float(np.mean(rates)) if rates else None,
             "human_input_ratio": ratios.get(m, {}).get("ratio_of_means"),
             "clutch_time_s": float(np.mean(clutch)) if clutch else None,
         }
+        if blocks:
+            block = [float(np.sum(c[m]["all"])) for c in per.values() if m in c and c[m]["all"]]
+            out[m][BLOCK_METRIC] = float(np.mean(block)) if block else None
     return out
 
 
-def _paper_values(protocol: str) -> dict[str, dict[str, float]]:
-    """The paper's published means per mode and metric, for display beside the predictions only."""
+def _paper_values(protocol: str, reading: str = "transfer") -> dict[str, dict[str, float]]:
+    """The paper's published means per mode and metric, for display beside the predictions only. ``reading``: how the
+    calibration read the simulation study's completion times (``block-total``: as :data:`BLOCK_METRIC`)."""
     from cosurgeon.reproduce import PAPER
 
     key = "dvrk_study" if protocol == "dvrk" else "simulation_study"
     p = PAPER[key]
     out: dict[str, dict[str, float]] = {}
+    time_metric = BLOCK_METRIC if reading == "block-total" else "completion_time_s"
     for m, (mean, _sd) in p.get("completion_time_s", {}).items():
-        out.setdefault(m, {})["completion_time_s"] = float(mean)
+        out.setdefault(m, {})[time_metric] = float(mean)
     for m, (mean, _sd) in p.get("success_rate_percent", {}).items():
         out.setdefault(m, {})["success"] = float(mean) / 100.0
     hi = p.get("human_input", {})
@@ -133,19 +163,36 @@ def predict(
     variants: Sequence[Variant] = VARIANTS,
     backend: Backend | None = None,
     progress: bool = False,
+    given: Mapping[str, Path] | None = None,
 ) -> dict[str, Any]:
     """Simulate the protocol under each variant with the calibrated surgeons, and summarise the predictions.
 
     Each variant is a study database ``out/predict-<protocol>-<variant>.db`` (resumable, readable by ``cosurgeon
     report``). Every variant uses the same participants (the same study seed).
 
+    Args:
+        out: where the variants' databases go.
+        protocol: ``"dvrk"`` or ``"simulation"``.
+        participants: simulated participants per variant.
+        seed: the study seed (the same people in every variant).
+        calibration: a calibration file; default the protocol's shipped one.
+        agent: the agent spec; default tGAIL (dVRK) or EG MaxEnt IRL (simulation).
+        variants: which assumptions to vary (one must be ``calibrated``).
+        backend: where the participants run.
+        progress: show progress bars.
+        given: ``{variant: study database}`` already run with that variant's settings and the same seed (e.g. the
+            reproduction's calibrated study), used instead of running it; it may hold more than ``participants``
+            people: the prediction then uses all of them and the interval its first ``participants``.
+
     Returns:
-        JSON: per mode and metric the ``prediction`` (the ``calibrated`` variant), the ``interval`` (min and max over
-        all variants), each variant's value, the ``paper`` value where the paper gives one, and whether the paper's
-        value lies inside the interval; plus the variants' descriptions and the calibration used.
+        JSON: per mode and metric the ``prediction`` (the ``calibrated`` variant, all its participants), the
+        ``interval`` (min and max over the prediction and every variant), each variant's value, the ``paper`` value
+        where the paper gives one, and whether the paper's value lies inside the interval; plus the variants'
+        descriptions and the calibration used.
 
     Raises:
-        ConfigError: no variant named ``calibrated``, or fewer than 1 participant.
+        ConfigError: no variant named ``calibrated``, fewer than 1 participant, or a ``given`` database that does
+            not exist or holds fewer than ``participants`` people.
     """
     from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.control.controller import SharedControlConfig
@@ -158,38 +205,57 @@ def predict(
         raise ConfigError(f"participants must be at least 1, got {participants}")
     if not any(v.name == "calibrated" for v in variants):
         raise ConfigError("the variants must include 'calibrated' (the prediction itself)")
+    given = dict(given or {})
+    for name, path in given.items():
+        if not Path(path).is_file():
+            raise ConfigError(f"the study database {path} given for variant {name!r} does not exist")
     proto = get_protocol(protocol)
+    blocks = any(b.until_successes for b in proto.blocks(seed))
     cal = load_calibration(calibration or protocol)
+    reading = str(cal.config.get("reading", "transfer"))
     agent = agent or ("tgail" if protocol == "dvrk" else "maxent-irl")
     draws = cal.draws(max([v.posterior_draw or 0 for v in variants]) + 1, seed=seed)
     base = SharedControlConfig(time_limit=proto.time_limit)
     results: dict[str, dict[str, dict[str, float | None]]] = {}
+    full: dict[str, dict[str, float | None]] = {}
+    sizes: dict[str, int] = {}
     out.mkdir(parents=True, exist_ok=True)
     for v in variants:
-        theta = draws[v.posterior_draw] if v.posterior_draw is not None else cal.median()
-        factory = cal.factory(theta)
-        if v.pedal_modes is not None:
-            factory = dataclasses.replace(factory, pedal_modes=v.pedal_modes)
-        cfg = dataclasses.replace(
-            base, d_min=base.d_min * v.d_scale, d_max=base.d_max * v.d_scale, max_speed=base.max_speed * v.speed_scale
-        )
-        db = out / f"predict-{protocol}-{v.name}.db"
-        run_study(db, proto, participants, seed, functools.partial(shared_control_agent, agent), cfg,
-                  agent_name=agent, progress=progress, surgeons=factory, agent_alone=False,
-                  backend=backend)  # fmt: skip
+        if v.name in given:
+            db = Path(given[v.name])
+        else:
+            theta = draws[v.posterior_draw] if v.posterior_draw is not None else cal.median()
+            factory = cal.factory(theta)
+            if v.pedal_modes is not None:
+                factory = dataclasses.replace(factory, pedal_modes=v.pedal_modes)
+            cfg = dataclasses.replace(base, d_min=base.d_min * v.d_scale, d_max=base.d_max * v.d_scale,
+                                      max_speed=base.max_speed * v.speed_scale)  # fmt: skip
+            db = out / f"predict-{protocol}-{v.name}.db"
+            run_study(db, proto, participants, seed, functools.partial(shared_control_agent, agent), cfg,
+                      agent_name=agent, progress=progress, surgeons=factory, agent_alone=False,
+                      backend=backend)  # fmt: skip
         with StudyDB.open(db, create=False) as sdb:
-            results[v.name] = summarise_study(list(sdb.trials()))
-    paper = _paper_values(protocol)
+            rows = list(sdb.trials())
+        n = len({int(r["participant"]) for r in rows})
+        if n < participants:
+            raise ConfigError(f"{db} holds {n} participants, fewer than the {participants} of each variant")
+        results[v.name] = summarise_study(rows, blocks, participants)
+        sizes[v.name] = n
+        if v.name == "calibrated":
+            full = summarise_study(rows, blocks)
+    metrics = (*METRICS, BLOCK_METRIC) if blocks else METRICS
+    paper = _paper_values(protocol, reading)
     table: dict[str, dict[str, Any]] = {}
     for m in proto.modes:
         table[m] = {}
-        for metric in METRICS:
+        for metric in metrics:
             vals = {name: res.get(m, {}).get(metric) for name, res in results.items()}
-            finite = [x for x in vals.values() if x is not None and math.isfinite(x)]
+            pred = full.get(m, {}).get(metric)
+            finite = [x for x in (*vals.values(), pred) if x is not None and math.isfinite(x)]
             pv = paper.get(m, {}).get(metric)
             lo, hi = (min(finite), max(finite)) if finite else (None, None)
             inside = None if pv is None or lo is None or hi is None else bool(lo <= pv <= hi)
-            table[m][metric] = {"prediction": vals.get("calibrated"), "interval": [lo, hi], "variants": vals,
+            table[m][metric] = {"prediction": pred, "interval": [lo, hi], "variants": vals,
                                 "paper": pv, "paper_inside_interval": inside}  # fmt: skip
     disagree = [
         f"{m.upper()} {metric}: predicted {c['prediction']:.3g} [{c['interval'][0]:.3g}, {c['interval'][1]:.3g}], "
@@ -200,12 +266,13 @@ def predict(
     ]
     return {
         "schema": "cosurgeon.predictions",
-        "schema_version": 1,
+        "schema_version": 2,
         "protocol": protocol,
         "participants": participants,
+        "prediction_participants": sizes.get("calibrated", participants),
         "seed": seed,
         "agent": agent,
-        "calibration": {"protocol": cal.protocol, "median": cal.median(), "command": cal.command},
+        "calibration": {"protocol": cal.protocol, "median": cal.median(), "command": cal.command, "reading": reading},
         "variants": {v.name: v.doc for v in variants},
         "predictions": table,
         "disagreements": disagree,
