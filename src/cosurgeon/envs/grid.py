@@ -8,6 +8,7 @@ continuous demonstration into a state path the model allows (:meth:`PegTransferM
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -88,15 +89,27 @@ class GridSpec:
         _, ny, nz = self.shape
         return (i * ny + j) * nz + k
 
+    def _sizes(self) -> list[float]:
+        # cell_size on plain floats (the same division): the per-call helpers below run every control tick
+        return [(h - lo) / n for lo, h, n in zip(self.low, self.high, self.shape, strict=True)]
+
     def cell_of(self, pos: ArrayLike) -> int:
         """Index of the cell containing ``pos`` (3,) [m]; points outside the box go to the nearest cell."""
         p = np.asarray(pos, dtype=np.float64)
+        if p.shape == (3,):
+            xyz = p.tolist()
+            if all(math.isfinite(v) for v in xyz):
+                return self.index(
+                    [math.floor((v - lo) / c) for v, lo, c in zip(xyz, self.low, self._sizes(), strict=True)]
+                )
         ijk = np.floor((p - np.array(self.low)) / self.cell_size).astype(int)
         return self.index(ijk.tolist())
 
     def centre(self, cell: int) -> NDArray[np.float64]:
         """Centre of a cell (3,) [m]."""
-        return np.array(self.low) + (np.array(self.coords(cell)) + 0.5) * self.cell_size
+        return np.array(
+            [lo + (i + 0.5) * c for lo, i, c in zip(self.low, self.coords(cell), self._sizes(), strict=True)]
+        )
 
     def neighbour(self, cell: int, axis: int, sign: int) -> int:
         """The adjacent cell along ``axis`` in direction ``sign`` (the same cell at the grid's boundary)."""

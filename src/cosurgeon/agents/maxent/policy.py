@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -21,6 +22,14 @@ from cosurgeon.errors import ConfigError
 from cosurgeon.geometry import nearest_equivalent_angle, yaw_from_quaternion
 
 __all__ = ["KeyPoses", "MaxEntIRLPolicy"]
+
+
+
+def _norm(v: NDArray[np.float64]) -> float:
+    """``float(np.linalg.norm(v))`` of a float64 vector, bit for bit (numpy computes ``sqrt(v.dot(v))``)."""
+    if v.dtype == np.float64 and v.ndim == 1:
+        return math.sqrt(v.dot(v))
+    return float(np.linalg.norm(v))
 
 
 @dataclass(frozen=True)
@@ -120,7 +129,7 @@ class MaxEntIRLPolicy:
             pose = np.array([xy[0], xy[1], goal[2] + kp.release_height])
         else:
             return mdp.grid.centre(self._cell), False
-        if float(np.linalg.norm(pose[:2] - tip[:2])) > cfg.align_tol:
+        if _norm(pose[:2] - tip[:2]) > cfg.align_tol:
             pose[2] += cfg.hover_height
         return pose, True
 
@@ -140,12 +149,12 @@ class MaxEntIRLPolicy:
         target, precise = self._waypoint(o, holding)
         if self._action < CLOSE:
             tol = cfg.precise_tol if precise else cfg.waypoint_tol
-            if np.linalg.norm(target - tip) < tol and (yaw_ok or holding or not precise):
+            if _norm(target - tip) < tol and (yaw_ok or holding or not precise):
                 self._decide(holding, self._cell)
                 target, precise = self._waypoint(o, holding)
         self._steps += 1
 
-        at_pose = precise and float(np.linalg.norm(target - tip)) < cfg.precise_tol
+        at_pose = precise and _norm(target - tip) < cfg.precise_tol
         close = holding
         if self._action == CLOSE and not holding:
             if self._cell != self.mdp.grasp_cell or (at_pose and yaw_ok) or self._closed_steps > 0:
@@ -157,9 +166,9 @@ class MaxEntIRLPolicy:
             close = not (at_pose or self._cell != self.mdp.place_cell)
         a = np.zeros(5, dtype=np.float32)
         d = (target - tip) / cfg.max_step
-        n = float(np.linalg.norm(d))
+        n = _norm(d)
         a[:3] = d / n if n > 1.0 else d
-        a[3] = 0.0 if holding else float(np.clip((yaw_goal - yaw) / cfg.max_yaw_step, -1.0, 1.0))
+        a[3] = 0.0 if holding else min(max((yaw_goal - yaw) / cfg.max_yaw_step, -1.0), 1.0)  # = np.clip, NaN kept
         a[4] = -1.0 if close else 1.0
         return a
 
