@@ -76,6 +76,9 @@ JOINT_UPPER: NDArray[np.float64] = np.array([1.588, 0.925, 0.24, 4.54, 1.396, 1.
 JAW_RANGE: tuple[float, float] = (0.0, math.radians(80.0))  # [rad] jaw opening angle
 _LOWER: tuple[float, ...] = tuple(JOINT_LOWER.tolist())
 _UPPER: tuple[float, ...] = tuple(JOINT_UPPER.tolist())
+# The limits with the IK's 1e-9 tolerance, computed once (the same floats as ``lo[i] - 1e-9`` each time).
+_LO_TOL: tuple[float, ...] = tuple(v - 1e-9 for v in _LOWER)
+_HI_TOL: tuple[float, ...] = tuple(v + 1e-9 for v in _UPPER)
 
 
 def _rx(t: float) -> NDArray[np.float64]:
@@ -256,7 +259,7 @@ def _ik(
     n_norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
     if n_norm < 1e-9:
         raise UnreachableError("IK target is singular: the wrist-yaw axis passes through the RCM")
-    lo, hi = _LOWER, _UPPER
+    lt, ht = _LO_TOL, _HI_TOL
     best_q: list[float] | None = None
     best_cost = math.inf
     out_of_range: set[str] = set()
@@ -289,17 +292,22 @@ def _ik(
         n00 = x5[0] * x6[0] + x5[1] * x6[1] + x5[2] * x6[2]
         n10 = -(z5[0] * x6[0] + z5[1] * x6[1] + z5[2] * x6[2])
         q6 = _wrap_near(math.atan2(n10, n00) + math.pi / 2, 0.0)
-        fixed = (q1, q2, q3, q5, q6)
-        bad = [
-            JOINT_NAMES[i] for i, v in zip((0, 1, 2, 4, 5), fixed, strict=True) if not lo[i] - 1e-9 <= v <= hi[i] + 1e-9
-        ]
-        if bad:
-            out_of_range.update(bad)
+        if not (
+            lt[0] <= q1 <= ht[0]
+            and lt[1] <= q2 <= ht[1]
+            and lt[2] <= q3 <= ht[2]
+            and lt[4] <= q5 <= ht[4]
+            and lt[5] <= q6 <= ht[5]
+        ):
+            fixed = (q1, q2, q3, q5, q6)
+            out_of_range.update(
+                JOINT_NAMES[i] for i, v in zip((0, 1, 2, 4, 5), fixed, strict=True) if not lt[i] <= v <= ht[i]
+            )
             continue
         base = (q1 - ref[0]) ** 2 + (q2 - ref[1]) ** 2 + (q3 - ref[2]) ** 2 + (q5 - ref[4]) ** 2 + (q6 - ref[5]) ** 2
         q4_near = _wrap_near(q4, ref[3])
         for q4k in (q4_near, q4_near - 2.0 * math.pi, q4_near + 2.0 * math.pi):
-            if not lo[3] - 1e-9 <= q4k <= hi[3] + 1e-9:
+            if not lt[3] <= q4k <= ht[3]:
                 out_of_range.add(JOINT_NAMES[3])
                 continue
             cost = base + (q4k - ref[3]) ** 2
