@@ -50,7 +50,7 @@ def yaw_from_quaternion(q: Sequence[float] | ArrayLike) -> float:
         >>> round(yaw_from_quaternion((math.cos(0.3), 0.0, 0.0, math.sin(0.3))), 12)
         0.6
     """
-    w, x, y, z = (float(v) for v in np.asarray(q, dtype=np.float64).reshape(4))
+    w, x, y, z = np.asarray(q, dtype=np.float64).reshape(4).tolist()
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 

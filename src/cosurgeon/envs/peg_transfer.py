@@ -331,7 +331,7 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obs[12:15] = sim.grasp_point() - tip
         obs[15:18] = self.goal_pos
         obs[18] = 1.0 if sim.grasped else 0.0
-        return np.clip(obs, self._obs_low, self._obs_high, out=obs)
+        return obs.clip(self._obs_low, self._obs_high, out=obs)
 
     def _distances(self) -> tuple[float, float, float]:
         """(tip to grasp tab, hole bottom to goal peg top, the same horizontally) [m]."""
