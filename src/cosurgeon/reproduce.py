@@ -425,6 +425,20 @@ def _paper_cell(values: dict[str, list[float]] | None, mode: str) -> str:
     return f"{m:g} &plusmn; {sd:g}"
 
 
+def _paper_time_dv(study: str, record: dict[str, Any]) -> str:
+    """The measure the paper's completion times are compared with: ``block_time`` for the simulation study when its
+    calibration read them as the block's total time (``block-total``), else ``completion_time``."""
+    if study != "simulation":
+        return "completion_time"
+    pred = (record.get("predictions") or {}).get("simulation") or {}
+    reading = (pred.get("calibration") or {}).get("reading")
+    if reading is None and record.get("config", {}).get("surgeons") == "calibrated":
+        from cosurgeon.study.calibration import load_calibration
+
+        reading = load_calibration("simulation").config.get("reading")
+    return "block_time" if reading == "block-total" else "completion_time"
+
+
 def _index_html(record: dict[str, Any], gen: dict[str, Any], reports: dict[str, dict[str, Any]], out: Path) -> str:
     esc = html.escape
     fig = out / "generalization" / "generalization.png"
@@ -438,7 +452,7 @@ def _index_html(record: dict[str, Any], gen: dict[str, Any], reports: dict[str, 
         )
     blocks = []
     for study, key, dvs in (
-        ("simulation", "simulation_study", ("completion_time", "success")),
+        ("simulation", "simulation_study", ("block_time", "completion_time", "success")),
         ("dvrk", "dvrk_study", ("completion_time", "human_input", "success")),
     ):
         rep = reports[study]
@@ -447,8 +461,12 @@ def _index_html(record: dict[str, Any], gen: dict[str, Any], reports: dict[str, 
         modes = sorted({row["mode"] for row in table if "mode" in row}, key=order.index)
         paper = PAPER[key]
         rows = []
+        # The paper's simulation-study times sit beside the measure its calibration read them as (the paper does
+        # not say whether they are per transfer or per block); the dVRK study timed single trials.
+        time_dv = _paper_time_dv(study, record)
         for dv in dvs:
-            ref = paper.get({"completion_time": "completion_time_s", "success": "success_rate_percent"}.get(dv, dv))
+            key = {time_dv: "completion_time_s", "success": "success_rate_percent"}.get(dv, dv)
+            ref = paper.get(key)  # None for the measure the paper's times are not compared with
             label = "success rate [%]" if dv == "success" else dv.replace("_", " ")
             for m in modes:
                 rows.append(

@@ -86,6 +86,22 @@ def test_report_without_people_draws_no_questionnaire(tmp_path: Path) -> None:
     assert set(rep["completion"]) == {"sup", "seg-s", "fc"}
 
 
+def test_simulation_study_report_times_whole_blocks(tmp_path: Path) -> None:
+    """The simulation protocol's block time: the sum of each participant's attempts under a mode, failed and
+    timed-out ones included; the dVRK protocol (single trials) has none."""
+    db = tmp_path / "s.db"
+    make_study_db(db, protocol="simulation", people=0, simulated=4)
+    with StudyDB.open(db, create=False) as s:
+        test = pd.DataFrame(s.trials()).query("phase == 'test'")
+    rep = write_report(db, tmp_path / "rep")
+    expected = test.groupby(["participant", "mode"])["completion_time"].sum().groupby("mode").mean()
+    got = {r["mode"]: r["mean"] for r in rep["table"] if r.get("dv") == "block_time"}
+    assert got == pytest.approx(expected.to_dict()) and "block_time" in rep["statistics"]
+    dvrk = tmp_path / "d.db"
+    make_study_db(dvrk, protocol="dvrk", people=0, simulated=4)
+    assert "block_time" not in write_report(dvrk, tmp_path / "rep-d")["statistics"]
+
+
 def test_report_of_an_empty_study_says_so(tmp_path: Path) -> None:
     db = tmp_path / "s.db"
     StudyDB.open(db).close()

@@ -43,7 +43,7 @@ from typing import Any
 from cosurgeon.errors import CosurgeonError, optional_imports
 from cosurgeon.study.protocol import CONDITIONS, condition_code
 
-__all__ = ["DVS", "write_report"]
+__all__ = ["BLOCK_DV", "DVS", "write_report"]
 
 DVS: dict[str, str] = {
     "completion_time": "completion time, placed trials [s]",
@@ -53,6 +53,8 @@ DVS: dict[str, str] = {
     "human_input": "human input |dx_h|, tool side [m]",
     "clutch_time": "clutch time [s]",
 }
+#: Studies whose blocks repeat attempts until three successes (the simulation protocol) also get this DV.
+BLOCK_DV = ("block_time", "block time, every attempt until three successes [s]")
 _INPUTS = ("hand_path", "human_contribution", "human_input")
 _MODE_ORDER = ("sup", "seg-s", "seg-a", "fc")
 # Colour-blind-safe (Okabe-Ito), one per mode in every figure.
@@ -78,6 +80,15 @@ def _frame(db_path: Path) -> tuple[Any, dict[str, str], list[dict[str, Any]]]:
     frame["completion_time_raw"] = frame["completion_time"]
     frame["completion_time"] = frame["completion_time"].where(frame["placed"].astype(bool))
     return frame, meta, questionnaires
+
+
+def _has_blocks(meta: dict[str, str]) -> bool:
+    """Whether the study's protocol repeats blocks until successes (the simulation protocol)."""
+    from cosurgeon.study.protocol import PROTOCOLS
+
+    proto = PROTOCOLS.get(str(meta.get("protocol", "")))
+    seed = int(meta.get("seed", 0) or 0)
+    return proto is not None and any(b.until_successes for b in proto.blocks(seed))
 
 
 def _save(fig: Any, out: Path) -> tuple[list[str], str]:
@@ -358,9 +369,15 @@ def write_report(db_path: Path, out: Path) -> dict[str, Any]:
     modes = [m for m in _MODE_ORDER if m in set(frame["mode"])]
     control = "fc" if "fc" in modes else None
     per = frame.groupby(["participant", "mode"])[[*DVS, "placed"]].mean().reset_index()
+    dvs = list(DVS)
+    if _has_blocks(meta):
+        # The time to complete the block: the sum of its attempts, failed and censored ones included.
+        block = frame.groupby(["participant", "mode"])["completion_time_raw"].sum().rename(BLOCK_DV[0])
+        per = per.merge(block.reset_index(), on=["participant", "mode"])
+        dvs.append(BLOCK_DV[0])
 
     results: dict[str, Any] = {}
-    for dv in DVS:
+    for dv in dvs:
         try:
             results[dv] = analyze(per, dv, "mode", "participant", control=control)
         except CosurgeonError as exc:  # e.g. fewer than 3 complete participants
@@ -448,6 +465,9 @@ _DEFINITIONS: dict[str, str] = {
     "'the relocation of the block from the starting peg to the goal peg without failures'",
     "placed": "block on the goal peg, failures or not",
     "completion_time": "time until the block was placed [s], over placed trials only; a timeout is censored",
+    "block_time": "simulation protocol: the time a participant took to complete a mode's block, i.e. the sum of all "
+    "its attempts until three succeeded (failed and timed-out attempts included); the paper: 'The participants were "
+    "required to complete three successful peg transfers with each controller'",
     "hand_path": "master-side hand path while the clutch is released, unscaled [m]",
     "human_contribution": "tool motion the human contributed under the active law, sum(w_h |dx_h|) [m]",
     "human_input": "path length of the filtered, scaled human command in tool space, sum(|dx_h|) [m]",
@@ -516,7 +536,7 @@ def _html(report: dict[str, Any], b64_figures: list[str], b64_questionnaire: lis
     for dv, r in report["statistics"].items():
         if "error" in r:
             continue
-        tests.append(f"<h3>{esc(DVS[dv])}</h3><p>{esc(r['path_reason'])}</p>")
+        tests.append(f"<h3>{esc(DVS.get(dv, BLOCK_DV[1]))}</h3><p>{esc(r['path_reason'])}</p>")
         block = r.get(r["path"]) or {}
         tests.append(f"<pre>{esc(json.dumps(block, indent=1, default=str)[:6000])}</pre>")
         for note in r.get("notes", []):
