@@ -79,6 +79,9 @@ _UPPER: tuple[float, ...] = tuple(JOINT_UPPER.tolist())
 # The limits with the IK's 1e-9 tolerance, computed once (the same floats as ``lo[i] - 1e-9`` each time).
 _LO_TOL: tuple[float, ...] = tuple(v - 1e-9 for v in _LOWER)
 _HI_TOL: tuple[float, ...] = tuple(v + 1e-9 for v in _UPPER)
+_TWO_PI = 2.0 * math.pi
+_HALF_PI = math.pi / 2
+_Q3_OFFSET = L_RCC - L_TOOL  # insertion q3 = |p5| + this [m]
 
 
 def _rx(t: float) -> NDArray[np.float64]:
@@ -248,50 +251,50 @@ def _ik(
     r: tuple[float, float, float, float, float, float, float, float, float],
     ref: tuple[float, ...] | list[float],
 ) -> list[float]:
-    # Plain floats from here on: this runs once per control tick and numpy's per-call overhead dominates at (3,).
+    # Plain floats from here on, one local per component: this runs once per control tick (and per step of every
+    # reference-path rollout), and numpy's per-call overhead dominates at (3,). _wrap_near is written out inline.
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
     px, py, pz = p
-    z6 = (-r00, -r10, -r20)
-    x6 = (-r01, -r11, -r21)
-    p6 = (px - L_YAW2TIP * r02, py - L_YAW2TIP * r12, pz - L_YAW2TIP * r22)
-    along = p6[0] * z6[0] + p6[1] * z6[1] + p6[2] * z6[2]
-    n = (p6[0] - along * z6[0], p6[1] - along * z6[1], p6[2] - along * z6[2])
-    n_norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    z60, z61, z62 = -r00, -r10, -r20
+    x60, x61, x62 = -r01, -r11, -r21
+    p60, p61, p62 = px - L_YAW2TIP * r02, py - L_YAW2TIP * r12, pz - L_YAW2TIP * r22
+    along = p60 * z60 + p61 * z61 + p62 * z62
+    n0, n1, n2 = p60 - along * z60, p61 - along * z61, p62 - along * z62
+    n_norm = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
     if n_norm < 1e-9:
         raise UnreachableError("IK target is singular: the wrist-yaw axis passes through the RCM")
     lt, ht = _LO_TOL, _HI_TOL
+    two_pi, half_pi, atan2 = _TWO_PI, _HALF_PI, math.atan2
     best_q: list[float] | None = None
     best_cost = math.inf
     out_of_range: set[str] = set()
     for sign in (1.0, -1.0):
-        x5 = (sign * n[0] / n_norm, sign * n[1] / n_norm, sign * n[2] / n_norm)
-        p5 = (p6[0] - L_PITCH2YAW * x5[0], p6[1] - L_PITCH2YAW * x5[1], p6[2] - L_PITCH2YAW * x5[2])
-        length = math.sqrt(p5[0] * p5[0] + p5[1] * p5[1] + p5[2] * p5[2])
+        x50, x51, x52 = sign * n0 / n_norm, sign * n1 / n_norm, sign * n2 / n_norm
+        p50, p51, p52 = p60 - L_PITCH2YAW * x50, p61 - L_PITCH2YAW * x51, p62 - L_PITCH2YAW * x52
+        length = math.sqrt(p50 * p50 + p51 * p51 + p52 * p52)
         if length < 1e-9:
             continue
-        ux, uy, uz = p5[0] / length, p5[1] / length, p5[2] / length
-        q3 = length + (L_RCC - L_TOOL)
-        q1 = math.atan2(ux, -uz)
-        q2 = math.atan2(-uy, math.hypot(ux, uz))
-        z5 = (
-            x5[1] * z6[2] - x5[2] * z6[1],
-            x5[2] * z6[0] - x5[0] * z6[2],
-            x5[0] * z6[1] - x5[1] * z6[0],
-        )
+        ux, uy, uz = p50 / length, p51 / length, p52 / length
+        q3 = length + _Q3_OFFSET
+        q1 = atan2(ux, -uz)
+        q2 = atan2(-uy, math.hypot(ux, uz))
+        z50 = x51 * z62 - x52 * z61
+        z51 = x52 * z60 - x50 * z62
+        z52 = x50 * z61 - x51 * z60
         s1, c1, s2, c2 = math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2)
-        x3 = (-s1 * s2, -c2, c1 * s2)  # columns of R3, see _r3
-        y3 = (-c1, 0.0, -s1)
-        z3 = (ux, uy, uz)
-        m02 = x3[0] * z5[0] + x3[1] * z5[1] + x3[2] * z5[2]
-        m12 = y3[0] * z5[0] + y3[2] * z5[2]
-        m20 = z3[0] * x5[0] + z3[1] * x5[1] + z3[2] * x5[2]
-        m21 = z3[0] * z6[0] + z3[1] * z6[1] + z3[2] * z6[2]
-        q4 = math.atan2(-m02, m12)
-        q5 = _wrap_near(math.atan2(-m20, -m21) + math.pi / 2, 0.0)
+        # Columns of R3 (see _r3): x3 = (-s1 s2, -c2, c1 s2), y3 = (-c1, 0, -s1), z3 = (ux, uy, uz).
+        m02 = -s1 * s2 * z50 + -c2 * z51 + c1 * s2 * z52
+        m12 = -c1 * z50 + -s1 * z52
+        m20 = ux * x50 + uy * x51 + uz * x52
+        m21 = ux * z60 + uy * z61 + uz * z62
+        q4 = atan2(-m02, m12)
+        q5 = atan2(-m20, -m21) + half_pi
+        q5 = q5 + two_pi * round((0.0 - q5) / two_pi)
         # (R5 Rx(-pi/2)) has columns (x5, -z5, z6); N = that^T R6 = Rz(q6 - pi/2).
-        n00 = x5[0] * x6[0] + x5[1] * x6[1] + x5[2] * x6[2]
-        n10 = -(z5[0] * x6[0] + z5[1] * x6[1] + z5[2] * x6[2])
-        q6 = _wrap_near(math.atan2(n10, n00) + math.pi / 2, 0.0)
+        n00 = x50 * x60 + x51 * x61 + x52 * x62
+        n10 = -(z50 * x60 + z51 * x61 + z52 * x62)
+        q6 = atan2(n10, n00) + half_pi
+        q6 = q6 + two_pi * round((0.0 - q6) / two_pi)
         if not (
             lt[0] <= q1 <= ht[0]
             and lt[1] <= q2 <= ht[1]
@@ -305,12 +308,13 @@ def _ik(
             )
             continue
         base = (q1 - ref[0]) ** 2 + (q2 - ref[1]) ** 2 + (q3 - ref[2]) ** 2 + (q5 - ref[4]) ** 2 + (q6 - ref[5]) ** 2
-        q4_near = _wrap_near(q4, ref[3])
-        for q4k in (q4_near, q4_near - 2.0 * math.pi, q4_near + 2.0 * math.pi):
+        r3 = ref[3]
+        q4_near = q4 + two_pi * round((r3 - q4) / two_pi)
+        for q4k in (q4_near, q4_near - two_pi, q4_near + two_pi):
             if not lt[3] <= q4k <= ht[3]:
                 out_of_range.add(JOINT_NAMES[3])
                 continue
-            cost = base + (q4k - ref[3]) ** 2
+            cost = base + (q4k - r3) ** 2
             if cost < best_cost:
                 best_q, best_cost = [q1, q2, q3, q4k, q5, q6], cost
     if best_q is None:
