@@ -656,7 +656,7 @@ class GAILPolicy:
         The actor network is evaluated in NumPy, in float64, from the float32 weights: for one observation that is
         tens of microseconds, against about a millisecond through PyTorch when other processes share the cores.
         """
-        return np.clip(self.actor.mean(self.normalizer(obs)), -1.0, 1.0).astype(np.float32)
+        return self.actor.mean(self.normalizer(obs)).clip(-1.0, 1.0).astype(np.float32)  # = np.clip
 
     @classmethod
     def load(cls, directory: Path) -> GAILPolicy:

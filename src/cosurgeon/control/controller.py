@@ -248,7 +248,7 @@ class SharedController:
         t = self.time
         events: list[dict[str, Any]] = []
         abort: str | None = None
-        valid = human.valid and bool(np.isfinite(human.dpos).all()) and math.isfinite(human.dyaw)
+        valid = human.valid and _finite(human.dpos) and math.isfinite(human.dyaw)
         if not valid:
             if self._dropout_since is None:
                 self._dropout_since = t
@@ -366,6 +366,13 @@ class SharedController:
         elif changed_a and jaw_a != self._jaw:
             self._jaw_by = "agent"
         return (jaw_h, "human") if self._jaw_by == "human" else (jaw_a, "agent")
+
+
+def _finite(v: NDArray[np.floating]) -> bool:
+    """``bool(np.isfinite(v).all())``, on plain floats for a float64 vector (once per tick)."""
+    if type(v) is np.ndarray and v.dtype == np.float64 and v.ndim == 1:
+        return all(map(math.isfinite, v.tolist()))
+    return bool(np.isfinite(v).all())
 
 
 def _clip1(v: float) -> float:

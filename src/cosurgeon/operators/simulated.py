@@ -435,6 +435,13 @@ def _norm(v: Vec) -> float:
     return float(np.linalg.norm(v))
 
 
+def _finite(v: Vec) -> bool:
+    """``bool(np.all(np.isfinite(v)))``, on plain floats for a float64 vector (the per-tick input checks)."""
+    if v.dtype == np.float64 and v.ndim == 1:
+        return all(map(math.isfinite, v.tolist()))
+    return bool(np.all(np.isfinite(v)))
+
+
 def _unit(v: Vec) -> Vec:
     n = _norm(v)
     return v / n if n > 0 else v
@@ -548,7 +555,7 @@ class SimulatedSurgeon:
         """What the surgeon believes the targets are at this context (None for an unusable observation). Does not
         advance its state."""
         obs = np.asarray(context.obs, dtype=np.float64)
-        if obs.shape != (19,) or not np.all(np.isfinite(obs)):
+        if obs.shape != (19,) or not _finite(obs):
             return None
         s = self._perceive(obs, context)
         return Perception(tab=s.tab_seen.copy(), goal=s.goal_seen.copy(), yaw_goal=s.yaw_goal)
@@ -557,7 +564,7 @@ class SimulatedSurgeon:
         """The tool position (3,) [m] the surgeon currently aims for, as it perceives it; None while only the jaws
         act. Does not advance its state."""
         obs = np.asarray(context.obs, dtype=np.float64)
-        if obs.shape != (19,) or not np.all(np.isfinite(obs)):
+        if obs.shape != (19,) or not _finite(obs):
             return None
         self._know_obstacle(context)
         s = self._perceive(obs, context)
@@ -574,7 +581,7 @@ class SimulatedSurgeon:
         t, dt, scale = float(context.time), float(context.dt), float(context.motion_scale)
         if (
             obs.shape != (19,)
-            or not np.all(np.isfinite(obs))
+            or not _finite(obs)
             or not (math.isfinite(t) and math.isfinite(dt) and dt > 0)
             or not (math.isfinite(scale) and scale > 0)
         ):
@@ -831,7 +838,7 @@ class SimulatedSurgeon:
     def _motion_seen(self, s: _Scene, context: OperatorContext, dt: float) -> Vec | None:
         """The tool motion the surgeon attributes to the agent [m/s], or None if nothing moves."""
         v = np.asarray(context.agent_velocity, dtype=np.float64).reshape(-1)
-        if v.shape == (3,) and np.all(np.isfinite(v)) and _norm(v) > _V_MIN:
+        if v.shape == (3,) and _finite(v) and _norm(v) > _V_MIN:
             return v
         tr = self._trial
         if tr.tip_prev is not None and tr.t_prev is not None and context.time > tr.t_prev:
