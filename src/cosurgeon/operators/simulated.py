@@ -792,11 +792,7 @@ class SimulatedSurgeon:
                 else:  # the block is not on the peg: pick it up again and look harder at the peg
                     self._relook("goal", t)
                     self._enter("approach", s, t)
-        elif (
-            ph == "retreat"
-            and tr.retreat_target is not None
-            and _norm(tr.retreat_target - s.tip) < p.via_tolerance
-        ):
+        elif ph == "retreat" and tr.retreat_target is not None and _norm(tr.retreat_target - s.tip) < p.via_tolerance:
             self._enter("done", s, t)
 
     def _give_up(self, s: _Scene, t: float) -> None:

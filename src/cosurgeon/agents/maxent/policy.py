@@ -24,7 +24,6 @@ from cosurgeon.geometry import nearest_equivalent_angle, yaw_from_quaternion
 __all__ = ["KeyPoses", "MaxEntIRLPolicy"]
 
 
-
 def _norm(v: NDArray[np.float64]) -> float:
     """``float(np.linalg.norm(v))`` of a float64 vector, bit for bit (numpy computes ``sqrt(v.dot(v))``)."""
     if v.dtype == np.float64 and v.ndim == 1:
