@@ -243,3 +243,22 @@ def test_report_cli(tmp_path: Path) -> None:
     page = (out / "report.html").read_text()
     assert "data:image/png;base64," in page and "Descriptives" in page and "mujoco" in page
     assert (out / "stats.csv").read_text().startswith("dv,")
+
+
+def test_study_run_with_calibrated_surgeons_records_their_factors(tmp_path: Path) -> None:
+    """`--surgeons calibrated` draws the same participants, scaled by the shipped FC-only calibration's median."""
+    from cosurgeon.study.calibration import load_calibration
+
+    db = tmp_path / "cal.db"
+    run_cli("study", "run", "--protocol", "dvrk", "--participants", "1", "--db", str(db), "--time-limit", "5",
+            "--max-trials", "1", "--surgeons", "calibrated", "--no-agent-alone")  # fmt: skip
+    from cosurgeon.study.storage import StudyDB
+
+    with StudyDB.open(db, create=False) as s:
+        recorded = json.loads(s.meta()["config"])["surgeons"]
+    median = load_calibration("dvrk").median()
+    scales = [(k, v) for k, v in recorded["scales"]]  # the factors are in the study's config
+    assert ("planning_time", pytest.approx(median["pause_scale"])) in scales
+    bad = run_cli("study", "run", "--protocol", "dvrk", "--db", str(tmp_path / "b.db"), "--surgeons",
+                  str(tmp_path / "none.json"), check=False)  # fmt: skip
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "does not exist" in bad.stderr

@@ -130,6 +130,13 @@ def study() -> None:
     show_default=True,
     help="Also run each agent trial's agent alone from the same start (in simulation) and store its outcome.",
 )
+@click.option(
+    "--surgeons",
+    default="documented",
+    show_default=True,
+    help="Simulated participants: 'documented' (the uncalibrated population), 'calibrated' (the shipped FC-only "
+    "calibration of --protocol, its posterior median) or a calibration file (cosurgeon calibrate --out).",
+)
 def study_run(
     protocol: str,
     participants: int,
@@ -143,6 +150,7 @@ def study_run(
     tlx: bool,
     robot_spec: str,
     agent_alone: bool,
+    surgeons: str,
     backend: str,
     workers: int | None,
     address: str | None,
@@ -159,6 +167,13 @@ def study_run(
     cfg = SharedControlConfig(time_limit=get_protocol(protocol).time_limit if time_limit is None else time_limit)
     make_agent = functools.partial(shared_control_agent, agent)
     make_agent(cfg)  # a missing or corrupt agent fails here, before any trial
+    factory = None
+    if surgeons != "documented":
+        if operator != "simulated":
+            raise click.UsageError("--surgeons is for simulated participants; a device --operator is a person")
+        from cosurgeon.study.calibration import load_calibration
+
+        factory = load_calibration(protocol if surgeons == "calibrated" else surgeons).factory()
     if operator == "simulated":
         if participant is not None:
             raise click.UsageError("--participant is for a person at a device; simulated studies use --participants")
@@ -178,6 +193,7 @@ def study_run(
                 agent_alone=agent_alone,
                 robot=robot_spec,
                 backend=be,
+                surgeons=factory,
             )
         finally:
             if be is not None:
