@@ -295,3 +295,32 @@ def test_block_total_calibrations_do_not_reuse_per_attempt_simulations(monkeypat
     designs.clear()
     cal.calibrate(CalibrationConfig("simulation", reading="block-total", **base), LocalBackend(workers=1), cache)
     assert designs == [3]  # resumed: only its check ran again
+
+
+def test_sequential_rounds_simulate_near_the_data_and_resume(monkeypatch: pytest.MonkeyPatch,
+                                                            tmp_path: Path) -> None:  # fmt: skip
+    """Sequential NPE: round 2 draws its parameters from round 1's posterior, so they sit nearer the truth than the
+    prior's; the posterior keeps the truth inside its 90 % interval; a rerun resumes both rounds from the cache."""
+    drawn: list[float] = []
+
+    def recording(protocol: str, theta: dict[str, float], seed: int, **kw: Any) -> list[dict[str, Any]]:
+        drawn.append(theta["perception_scale"])
+        return _fake_simulator(protocol, theta, seed, **kw)
+
+    monkeypatch.setattr(cal, "simulate_fc", recording)
+    truth = {"pause_scale": 4.0, "movement_scale": 1.2, "perception_scale": 1.0, "clutch_scale": 1.0}
+    x_true = fc_summary("dvrk", _fake_simulator("dvrk", truth, seed=123, people=20))
+    monkeypatch.setitem(
+        cal.FC_TARGETS, "dvrk", cal.FCTarget("dvrk", tuple(x_true), tuple(x_true.values()), "synthetic", "synthetic")
+    )
+    cfg = CalibrationConfig("dvrk", simulations=100, rounds=2, people=4, check_draws=1, check_people=2,
+                            posterior_samples=300)  # fmt: skip
+    cache = tmp_path / "sims.jsonl"
+    result = cal.calibrate(cfg, LocalBackend(workers=1), cache)
+    first, second = np.log(drawn[:100]), np.log(drawn[100:200])
+    assert len(drawn) == 201 and float(np.std(second)) < 0.7 * float(np.std(first))  # round 2 is focused
+    lo, hi = result.interval(0.9)["perception_scale"]
+    assert lo <= truth["perception_scale"] <= hi and result.simulations["run"] == 200
+    drawn.clear()
+    cal.calibrate(cfg, LocalBackend(workers=1), cache)
+    assert len(drawn) == 1  # resumed: only the check ran again

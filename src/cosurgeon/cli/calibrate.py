@@ -24,6 +24,13 @@ PROTOCOLS = click.Choice(["dvrk", "simulation"])
 @click.option(
     "--attempts", type=click.IntRange(min=1), default=None, help="FC trials per participant (simulation protocol)."
 )
+@click.option(
+    "--rounds",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Sequential NPE: each round after the first simulates --simulations draws from the posterior so far.",
+)
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option(
     "--out",
@@ -53,6 +60,7 @@ def calibrate_cmd(
     simulations: int | None,
     people: int | None,
     attempts: int | None,
+    rounds: int,
     seed: int,
     out: Path | None,
     reading: str,
@@ -81,12 +89,13 @@ def calibrate_cmd(
         people=people or cfg.people,
         attempts=attempts or cfg.attempts,
         reading=reading,
+        rounds=rounds,
     )
     out = out or Path(f"calibration-{protocol}.json")
     cache = cache or out.with_name(out.name + ".sims.jsonl")
     command = "cosurgeon " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     with Progress(disable=as_json) as bar, backend_from_options(backend, workers, address) as be:
-        task = bar.add_task(f"calibrate {protocol}", total=cfg.simulations)
+        task = bar.add_task(f"calibrate {protocol}", total=cfg.simulations * cfg.rounds)
         cal = calibrate(cfg, be, cache, lambda d, t: bar.update(task, completed=d), command=command)
     cal.save(out)
     plot_calibration(cal, out.with_suffix(".png"))

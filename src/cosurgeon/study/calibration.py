@@ -395,6 +395,9 @@ class CalibrationConfig:
         seed: seeds the prior draws, the simulations, the estimator's training and the sampling.
         reading: how the simulation study's FC time is read (:data:`READINGS`); ``transfer`` and ``block`` share
             their simulations, ``block-total`` simulates whole FC blocks.
+        rounds: sequential NPE: round 1 simulates ``simulations`` prior draws; each further round simulates as many
+            draws from the posterior of the rounds before it, which spends the simulations near the paper's values
+            (sbi's SNPE-C corrects for the proposal). 1: one round from the prior.
     """
 
     protocol: str = "dvrk"
@@ -406,10 +409,11 @@ class CalibrationConfig:
     posterior_samples: int = 400
     seed: int = 0
     reading: str = "transfer"
+    rounds: int = 1
 
     def __post_init__(self) -> None:
         _target(self.protocol, self.reading)
-        for name in ("simulations", "people", "attempts", "check_draws", "check_people", "posterior_samples"):
+        for name in ("simulations", "people", "attempts", "check_draws", "check_people", "posterior_samples", "rounds"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"{name} must be a positive whole number, got {v!r}")
@@ -633,27 +637,58 @@ class _NoTracker:
 
 def _posterior_samples(theta: np.ndarray, x: np.ndarray, x_obs: np.ndarray, n: int, seed: int) -> np.ndarray:
     """NPE (sbi) on log-parameters; ``n`` posterior samples at ``x_obs`` (parameter scale)."""
+    return _npe(theta, x, np.zeros(len(theta), dtype=int), x_obs, seed).sample(n)
+
+
+class _Posterior:
+    """A trained NPE posterior at the paper's values (log-parameter space inside, parameter scale outside)."""
+
+    def __init__(self, posterior: Any, x_obs: np.ndarray) -> None:
+        self.posterior, self.x_obs = posterior, x_obs
+
+    def sample(self, n: int) -> np.ndarray:
+        """``n`` draws; they continue torch's random stream, seeded once by :func:`_npe` (so the same simulations
+        and seed give the same draws)."""
+        _, torch = _require_sbi()
+        draws = self.posterior.sample((n,), x=torch.tensor(self.x_obs, dtype=torch.float32), show_progress_bars=False)
+        out: np.ndarray = np.exp(np.asarray(draws.numpy(), dtype=float))
+        return out
+
+
+def _npe(theta: np.ndarray, x: np.ndarray, rounds: np.ndarray, x_obs: np.ndarray, seed: int) -> _Posterior:
+    """Train NPE on the simulations ``(theta, x)`` (parameter scale), each made in round ``rounds[i]``.
+
+    Round 0 drew its parameters from the prior. Round r > 0 drew them from the posterior trained on rounds 0..r-1
+    (sequential NPE, sbi's SNPE-C: the later rounds' proposal is corrected for by its atomic loss); that posterior is
+    trained again here from the same simulations and seed, so a resumed calibration gives the same proposals.
+    """
     inference_mod, torch = _require_sbi()
     from sbi.utils import BoxUniform
 
-    torch.manual_seed(int(seed))
     lo = torch.tensor(np.log([k.low for k in KNOBS]), dtype=torch.float32)
     hi = torch.tensor(np.log([k.high for k in KNOBS]), dtype=torch.float32)
     prior = BoxUniform(lo, hi)
-    th = torch.tensor(np.log(theta), dtype=torch.float32)
-    xs = torch.tensor(x, dtype=torch.float32)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # a small network: one thread is faster on a shared 2-core machine, and reproducible
     try:
+        torch.manual_seed(int(seed))
         npe = inference_mod.NPE(prior=prior, density_estimator="maf", show_progress_bars=False, tracker=_NoTracker())
-        with contextlib.redirect_stdout(io.StringIO()):  # sbi prints "converged after N epochs" regardless
-            npe.append_simulations(th, xs).train(show_train_summary=False, training_batch_size=min(50, len(th)))
+        proposal: Any = None
+        posterior: Any = None
+        for r in range(int(rounds.max()) + 1 if len(rounds) else 1):
+            mine = rounds == r
+            if not mine.any():
+                continue
+            th = torch.tensor(np.log(theta[mine]), dtype=torch.float32)
+            xs = torch.tensor(x[mine], dtype=torch.float32)
+            npe.append_simulations(th, xs, proposal=proposal)
+            with contextlib.redirect_stdout(io.StringIO()):  # sbi prints "converged after N epochs" regardless
+                npe.train(show_train_summary=False, training_batch_size=min(50, int(mine.sum())))
+            posterior = npe.build_posterior().set_default_x(torch.tensor(x_obs, dtype=torch.float32))
+            proposal = posterior
     finally:
         torch.set_num_threads(threads)
-    posterior = npe.build_posterior()
-    draws = posterior.sample((n,), x=torch.tensor(x_obs, dtype=torch.float32), show_progress_bars=False)
-    out: np.ndarray = np.exp(np.asarray(draws.numpy(), dtype=float))
-    return out
+    return _Posterior(posterior, x_obs)
 
 
 def calibrate(
@@ -682,11 +717,10 @@ def calibrate(
     _require_sbi()
     started = time.time()
     target = _target(config.protocol, config.reading)
-    thetas = _prior_draws(config.simulations, config.seed)
-    seeds = [int(s) for s in np.random.SeedSequence([config.seed, 11]).generate_state(config.simulations)]
+    n = config.simulations
+    total = n * config.rounds
+    x_obs = np.array(target.values)
     done = _read_cache(cache, config.protocol, _design(config.reading))
-    todo = [(i, [float(v) for v in thetas[i]], seeds[i]) for i in range(config.simulations)
-            if i not in done or done[i].get("seed") != seeds[i]]  # fmt: skip
 
     def keep(rec: dict[str, Any]) -> None:
         done[int(rec["index"])] = rec
@@ -695,24 +729,47 @@ def calibrate(
             with cache.open("a") as f:
                 f.write(json.dumps({"protocol": config.protocol, **rec}, allow_nan=True) + "\n")
         if progress is not None:
-            progress(len(done), config.simulations)
+            progress(len([i for i in done if i < total]), total)
+
+    def training_set(upto: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        recs = [done[i] for i in range(upto)]
+        x = np.array([[r["stats"][s] for s in target.stats] for r in recs], dtype=float)
+        th = np.array([[r["theta"][k] for k in _KNOB_NAMES] for r in recs], dtype=float)
+        rounds = np.arange(upto) // n
+        ok = np.all(np.isfinite(x), axis=1)
+        if ok.sum() < 8:
+            raise CosurgeonError(
+                f"only {int(ok.sum())} of {upto} calibration simulations gave finite FC statistics; "
+                "raise --simulations or --people"
+            )
+        return th[ok], x[ok], rounds[ok]
 
     own = backend is None
     be = backend or make_backend("local")
     try:
-        if todo:
-            fn = _sim_call(config.protocol, config.people, config.attempts, config.reading)
-            be.map(fn, todo, desc=f"calibrate {config.protocol}", on_result=lambda _i, rec: keep(rec))
-        recs = [done[i] for i in range(config.simulations)]
-        x = np.array([[r["stats"][s] for s in target.stats] for r in recs], dtype=float)
-        th = np.array([[r["theta"][k] for k in _KNOB_NAMES] for r in recs], dtype=float)
-        ok = np.all(np.isfinite(x), axis=1)
-        if ok.sum() < 8:
-            raise CosurgeonError(
-                f"only {int(ok.sum())} of {config.simulations} calibration simulations gave finite FC statistics; "
-                "raise --simulations or --people"
-            )
-        samples = _posterior_samples(th[ok], x[ok], np.array(target.values), config.posterior_samples, config.seed)
+        fn = _sim_call(config.protocol, config.people, config.attempts, config.reading)
+        for r in range(config.rounds):
+            # Round 0 draws from the prior; round r > 0 from the posterior of rounds 0..r-1 (sequential NPE).
+            seeds = [int(s) for s in np.random.SeedSequence([config.seed, 11] + ([r] if r else [])).generate_state(n)]
+            have = {i for i in range(r * n, (r + 1) * n) if i in done and done[i].get("seed") == seeds[i - r * n]}
+            if len(have) == n:
+                continue
+            if r == 0:
+                thetas = _prior_draws(n, config.seed)
+            else:
+                th, x, rounds = training_set(r * n)
+                thetas = _npe(th, x, rounds, x_obs, config.seed + r).sample(n)
+            todo = [(r * n + j, [float(v) for v in thetas[j]], seeds[j]) for j in range(n) if r * n + j not in have]
+            for item in todo:
+                done.pop(item[0], None)
+            be.map(fn, todo, desc=f"calibrate {config.protocol}" + (f", round {r + 1}" if config.rounds > 1 else ""),
+                   on_result=lambda _i, rec: keep(rec))  # fmt: skip
+        th, x, rounds = training_set(total)
+        ok_count = len(th)
+        if config.rounds == 1:
+            samples = _posterior_samples(th, x, x_obs, config.posterior_samples, config.seed)
+        else:
+            samples = _npe(th, x, rounds, x_obs, config.seed).sample(config.posterior_samples)
         post = {k: [float(v) for v in samples[:, j]] for j, k in enumerate(_KNOB_NAMES)}
         # Posterior predictive check: FC simulated again at posterior draws, with fresh participants.
         check_theta = [
@@ -733,7 +790,7 @@ def calibrate(
         samples=post,
         config=dataclasses.asdict(config),
         check=[{"theta": c["theta"], "stats": {k: _finite(v) for k, v in c["stats"].items()}} for c in check],
-        simulations={"run": config.simulations, "used": int(ok.sum()), "dropped_non_finite": int((~ok).sum())},
+        simulations={"run": total, "used": ok_count, "dropped_non_finite": total - ok_count},
         command=command,
         provenance={
             "versions": package_versions(),
