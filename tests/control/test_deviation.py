@@ -123,6 +123,27 @@ def test_horizon_cut_path_reports_its_end() -> None:
     ref.close()
 
 
+def test_a_path_that_comes_back_to_its_start_is_not_finished_at_its_start() -> None:
+    """The end is reached along the path. A tabular agent's 4-s rollout can circle back to within millimetres of
+    where it began; measured as a distance to the end point, the tool at the start would count as at the end, and the
+    path be re-planned at every tick (71 of 80 re-plans of one simulation-study SUP trial, before this rule)."""
+    from cosurgeon.control.deviation import Polyline
+    from cosurgeon.control.planner import _at_end
+
+    loop = Polyline(np.array([[0.0, 0, 0], [0.05, 0, 0], [0.05, 0.05, 0], [0, 0.05, 0], [0.0, 0.001, 0]]))
+    margin = 0.002
+    assert not _at_end(np.zeros(3), loop, True, margin)  # at the start, 1 mm from the end point
+    assert not _at_end(np.array([0.05, 0.02, 0.0]), loop, True, margin)  # halfway round
+    assert not _at_end(np.array([0.0, -0.0005, 0.0]), loop, True, margin)  # nearer the start than the end
+    assert _at_end(np.array([0.0, 0.0015, 0.0]), loop, True, margin)  # on the last stretch: at the end
+    line = Polyline(np.array([[0.0, 0, 0], [0.05, 0, 0], [0.1, 0, 0]]))
+    assert _at_end(np.array([0.0995, 0.001, 0.0]), line, True, margin)
+    assert not _at_end(np.array([0.09, 0.0, 0.0]), line, True, margin)
+    assert not _at_end(np.array([0.1, 0.0, 0.0]), line, False, margin)  # a finished rollout has no end to reach
+    d, point, along = line.closest_along(np.array([0.07, 0.01, 0.0]))
+    assert d == pytest.approx(0.01) and along == pytest.approx(0.07) and point == pytest.approx([0.07, 0, 0])
+
+
 def test_config_validation() -> None:
     with pytest.raises(ConfigError):
         DeviationConfig(horizon_s=0)

@@ -13,7 +13,10 @@ cosurgeon makes that concrete:
   correction, the agent then resumes from where the operator left the
   tool instead of pulling it back onto the old path. With ``regenerate_at_end`` it is also regenerated when the tool
   reaches the end of a path that the horizon cut short; otherwise D grows past the path's end and authority passes to
-  the human by default.
+  the human by default. The tool has reached the end when its closest point on the path is the end *along* the path
+  (within ``end_margin`` of the path's length), not merely near the end point: an agent whose rollout comes back to
+  where it began (a tabular policy circling between grid cells) gives a path whose end lies beside its start, and the
+  tool at the start has not reached it.
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ class Polyline:
     query does only the per-point part. The arithmetic is exactly that of :func:`closest_on_polyline`.
     """
 
-    __slots__ = ("_a", "_ab", "_positive", "_safe", "length", "points", "source")
+    __slots__ = ("_a", "_ab", "_cum", "_positive", "_safe", "_seg", "length", "points", "source")
 
     def __init__(self, path: NDArray[np.floating]) -> None:
         self.source = path  # the array this was made from (planners check it is still their current path)
@@ -56,10 +59,18 @@ class Polyline:
             self._a, self._ab = a, ab
             self._positive = denom > 0
             self._safe = np.where(self._positive, denom, 1.0)
-            self.length = float(np.linalg.norm(ab, axis=1).sum())
+            self._seg = np.linalg.norm(ab, axis=1)
+            self._cum = np.concatenate(([0.0], np.cumsum(self._seg)[:-1]))  # arc length at each segment's start
+            self.length = float(self._seg.sum())
 
     def closest(self, p: NDArray[np.floating]) -> tuple[float, NDArray[np.float64]]:
         """Distance from point ``p`` (3,) to the polyline [m], and the closest point on it (3,) [m]."""
+        d, point, _ = self.closest_along(p)
+        return d, point
+
+    def closest_along(self, p: NDArray[np.floating]) -> tuple[float, NDArray[np.float64], float]:
+        """As :meth:`closest`, plus how far along the polyline the closest point lies (its arc length from the first
+        point) [m]. Where several points are equally close, the earliest along the polyline is taken."""
         pts = self.points
         q = np.asarray(p, dtype=np.float64)
         n = pts.shape[0]
@@ -67,7 +78,7 @@ class Polyline:
             raise ValueError("empty reference path")
         if n == 1:
             v = q - pts[0]
-            return math.sqrt(v.dot(v)), pts[0].copy()  # = np.linalg.norm(v): sqrt of the dot product
+            return math.sqrt(v.dot(v)), pts[0].copy(), 0.0  # = np.linalg.norm(v): sqrt of the dot product
         a, ab = self._a, self._ab
         t = np.where(self._positive, np.einsum("ij,ij->i", q - a, ab) / self._safe, 0.0)
         t = np.clip(t, 0.0, 1.0)
@@ -75,7 +86,7 @@ class Polyline:
         diff = closest - q
         d2 = np.einsum("ij,ij->i", diff, diff)
         i = int(d2.argmin())
-        return math.sqrt(d2[i]), closest[i]
+        return math.sqrt(d2[i]), closest[i], float(self._cum[i] + t[i] * self._seg[i])
 
 
 def distance_to_polyline(p: NDArray[np.floating], path: NDArray[np.floating]) -> float:

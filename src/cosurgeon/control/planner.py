@@ -73,14 +73,16 @@ def start_options_from_observation(observation: NDArray[np.floating]) -> dict[st
 
 
 def _at_end(tip: NDArray[np.floating], path: Polyline, truncated: bool, margin: float) -> bool:
+    """Whether the tip has come to the end of a horizon-cut path: its closest path point lies within ``margin`` of
+    the path's end *along* the path [m]. (Measured as a distance to the end point instead, a path that comes back to
+    its start would count as finished while the tool is still at its start, and be re-planned at every tick.)"""
     points = path.points
     if not truncated or len(points) < 2:
         return False
     if path.length < 4.0 * margin:
         return False
-    _, closest = path.closest(tip)
-    v = closest - points[-1]
-    return math.sqrt(v.dot(v)) <= margin  # = np.linalg.norm(v)
+    _, _, along = path.closest_along(tip)
+    return path.length - along <= margin
 
 
 def _polyline(cache: Polyline | None, points: NDArray[np.floating]) -> Polyline:
@@ -138,10 +140,11 @@ class RolloutPlanner:
         return path.closest(tip)[0]
 
     def at_end(self, tip: NDArray[np.floating]) -> bool:
-        """Whether the tip's closest path point is the end of a horizon-cut path (within ``end_margin``).
+        """Whether the tip's closest path point is the end of a horizon-cut path (within ``end_margin`` of it, along
+        the path).
 
         A path shorter than four margins (the agent barely moves in its own rollout) has no end to reach: re-planning
-        it would give the same path again.
+        it would give the same path again. Nor has a path that returns to its start while the tip is still there.
         """
         self._path = path = _polyline(self._path, self.points)
         return _at_end(tip, path, self.truncated, self.config.end_margin)
