@@ -51,6 +51,7 @@ if TYPE_CHECKING:
     from cosurgeon.operators.simulated import SurgeonFactory, SurgeonParams
 
 __all__ = [
+    "DEFAULT_CALIBRATIONS",
     "FC_TARGETS",
     "KNOBS",
     "READINGS",
@@ -545,10 +546,17 @@ class Calibration:
         return cls.from_json(data, str(path))
 
 
+#: The shipped calibration each protocol uses by default (files in ``cosurgeon/study/calibrations/``). The
+#: simulation study's is the ``block-total`` reading: of the three readings of its FC time it is the one whose
+#: posterior predictive check covers every FC number of the paper (docs/study.md); ``simulation.json`` (per transfer)
+#: and ``simulation-block.json`` (3x a transfer) ship beside it.
+DEFAULT_CALIBRATIONS: dict[str, str] = {"dvrk": "dvrk.json", "simulation": "simulation-block-total.json"}
+
+
 def shipped_calibration_path(protocol: str) -> Path:
-    """Where the package's calibration of ``protocol`` lives."""
+    """Where the package's default calibration of ``protocol`` lives (:data:`DEFAULT_CALIBRATIONS`)."""
     _target(protocol)
-    return _SHIPPED / f"{protocol}.json"
+    return _SHIPPED / DEFAULT_CALIBRATIONS[protocol]
 
 
 def load_calibration(protocol_or_path: str | Path) -> Calibration:
@@ -839,7 +847,9 @@ def plot_calibration(cal: Calibration, out: Path) -> Path:
     for ax in axes[1][len(stats) :]:
         ax.axis("off")
     axes[1][0].legend(fontsize=7, frameon=False)
-    fig.suptitle(f"{cal.protocol}: posterior (top) and posterior predictive check (bottom)", fontsize=9)
+    reading = cal.config.get("reading", "transfer")
+    what = cal.protocol if cal.protocol == "dvrk" else f"{cal.protocol}, {reading} reading"
+    fig.suptitle(f"{what}: posterior (top) and posterior predictive check (bottom)", fontsize=9)
     from cosurgeon.study.figures import save_figure
 
     return save_figure(fig, out)
