@@ -107,10 +107,12 @@ class ReproduceConfig:
     fitted to the paper's manual-control (FC) data only (:mod:`cosurgeon.study.calibration`), so that the studies'
     SUP, SEG-S and SEG-A results are predictions; ``documented``: the uncalibrated population of
     :mod:`cosurgeon.operators.population`."""
-    predict_participants: int = 4
+    predict_participants: int = 2
     """Participants per variant of the predictions step (:mod:`cosurgeon.study.predict`): both studies are simulated
-    again under each of ``predict_variants`` with this many calibrated participants (the studies' first ones), which
-    gives each prediction its interval; 0 skips the step. ``cosurgeon study predict`` runs it alone."""
+    again under each of ``predict_variants`` with this many calibrated participants (the studies' first ones, so every
+    variant is compared with the calibrated defaults on the same people and trial seeds), which gives each prediction
+    its interval; 0 skips the step. Two keeps the whole run inside 15 minutes on 2 cores; ``cosurgeon study predict``
+    runs more."""
     predict_variants: tuple[str, ...] = PREDICT_VARIANTS
     """The variants of the predictions step (besides ``calibrated``, which is the study itself when the surgeons are
     calibrated); empty: all of :data:`cosurgeon.study.predict.VARIANTS`."""

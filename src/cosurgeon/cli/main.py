@@ -131,7 +131,7 @@ def stats(csv_path: Path, dv: str, within: str, subject: str, control: str | Non
     "--predict-participants",
     type=click.IntRange(min=0),
     default=None,
-    help="Calibrated participants per prediction variant, both studies [4; --quick 1; 0: no predictions step].",
+    help="Calibrated participants per prediction variant, both studies [2; --quick 1; 0: no predictions step].",
 )
 @click.option(
     "--predict-variants",
