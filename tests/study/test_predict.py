@@ -66,3 +66,39 @@ def test_the_papers_simulation_times_sit_beside_the_metric_of_the_calibrations_r
     block = _paper_values("simulation", "block-total")["fc"]
     assert transfer["completion_time_s"] == 305.9 and BLOCK_METRIC not in transfer
     assert block[BLOCK_METRIC] == 305.9 and "completion_time_s" not in block
+
+
+def test_the_agent_speed_variants_scale_the_agent_only() -> None:
+    """agent-slow / agent-fast scale the agent's translation commands, fitted into the action bounds along their
+    direction (so the robot's cap holds); yaw and jaw, the config and the operator are untouched."""
+    import functools
+    import pickle
+
+    import numpy as np
+
+    from cosurgeon.control.controller import SharedControlConfig
+    from cosurgeon.study.predict import SpeedScaledAgent, speed_scaled_agent
+
+    class Fixed:
+        stateless = True
+
+        def __init__(self, a: list[float]) -> None:
+            self.a = np.array(a, dtype=np.float32)
+
+        def reset(self) -> None:
+            pass
+
+        def act(self, obs: object) -> np.ndarray:
+            return self.a.copy()
+
+    slow = SpeedScaledAgent(Fixed([0.5, -0.2, 0.0, 0.3, 1.0]), 0.7)
+    assert slow.act(None) == pytest.approx([0.35, -0.14, 0.0, 0.3, 1.0])
+    fast = SpeedScaledAgent(Fixed([0.9, 0.45, 0.0, -0.4, -1.0]), 1.4).act(None)
+    assert fast[:3] == pytest.approx([1.0, 0.5, 0.0]) and fast[3:] == pytest.approx([-0.4, -1.0])  # same direction
+    assert slow.stateless
+    with pytest.raises(Exception, match="positive"):
+        SpeedScaledAgent(Fixed([0.0] * 5), 0.0)
+    make = functools.partial(speed_scaled_agent, "expert", 0.7)
+    agent = pickle.loads(pickle.dumps(make))(SharedControlConfig())
+    assert isinstance(agent, SpeedScaledAgent) and agent.scale == 0.7
+    assert not isinstance(speed_scaled_agent("expert", 1.0, SharedControlConfig()), SpeedScaledAgent)

@@ -49,7 +49,16 @@ from cosurgeon.errors import ConfigError
 if TYPE_CHECKING:
     from cosurgeon.backend import Backend
 
-__all__ = ["METRICS", "VARIANTS", "Variant", "predict", "summarise_study"]
+__all__ = [
+    "BLOCK_METRIC",
+    "METRICS",
+    "VARIANTS",
+    "SpeedScaledAgent",
+    "Variant",
+    "predict",
+    "speed_scaled_agent",
+    "summarise_study",
+]
 
 METRICS = ("completion_time_s", "success", "human_input_ratio", "clutch_time_s")
 #: The extra metric of protocols whose blocks repeat attempts until three successes.
@@ -66,7 +75,8 @@ class Variant:
         posterior_draw: use this posterior draw (0-based) of the calibration instead of its median; None: median.
         pedal_modes: the modes in which the surgeon uses the take-over pedal; None: the default.
         d_scale: D_min and D_max of eq. (2) times this.
-        speed_scale: the agent's maximum speed times this.
+        speed_scale: the agent's translation commands times this (:class:`SpeedScaledAgent`), within the robot's
+            speed cap; the cap and the operator's commands stay as they are, so FC is unchanged.
     """
 
     name: str
@@ -84,9 +94,54 @@ VARIANTS: tuple[Variant, ...] = (
     Variant("no-pedal-in-sup", "the surgeon never takes over with the pedal in SUP", pedal_modes=("seg-s", "seg-a")),
     Variant("d-half", "D_min and D_max halved (2.5 and 10 mm)", d_scale=0.5),
     Variant("d-double", "D_min and D_max doubled (10 and 40 mm)", d_scale=2.0),
-    Variant("agent-slow", "the agent's speed cap times 0.7", speed_scale=0.7),
-    Variant("agent-fast", "the agent's speed cap times 1.4", speed_scale=1.4),
+    Variant("agent-slow", "the agent moves at 0.7 times its own speed", speed_scale=0.7),
+    Variant("agent-fast", "the agent moves at 1.4 times its own speed, within the robot's cap", speed_scale=1.4),
 )
+
+
+class SpeedScaledAgent:
+    """An agent whose translation commands (the action's first three components) are ``scale`` times its own.
+
+    A scaled command beyond the action bounds is shortened along its own direction to fit them, so a faster agent is
+    still held to the robot's speed cap (``SharedControlConfig.max_speed``), which also bounds the operator's commands
+    and is left unchanged. Yaw and jaw commands are the agent's own.
+
+    Args:
+        inner: the agent (a :class:`~cosurgeon.agents.policy.Policy`).
+        scale: the factor (> 0).
+    """
+
+    def __init__(self, inner: Any, scale: float) -> None:
+        if not (math.isfinite(scale) and scale > 0):
+            raise ConfigError(f"the agent's speed scale must be a positive number, got {scale!r}")
+        self.inner, self.scale = inner, float(scale)
+        self.name = f"{getattr(inner, 'name', 'agent')}*{scale:g}"
+
+    @property
+    def stateless(self) -> bool:
+        """As the inner agent's."""
+        return bool(self.inner.stateless)
+
+    def reset(self) -> None:
+        """Reset the inner agent."""
+        self.inner.reset()
+
+    def act(self, obs: Any) -> Any:
+        """The inner agent's action with its translation scaled (and fitted into [-1, 1] along its direction)."""
+        a = np.array(self.inner.act(obs), dtype=np.float32)
+        v = a[:3] * self.scale
+        peak = float(np.max(np.abs(v)))
+        a[:3] = v / peak if peak > 1.0 else v
+        return a
+
+
+def speed_scaled_agent(spec: str, scale: float, config: Any) -> Any:
+    """``shared_control_agent(spec, config)``, moving at ``scale`` times its speed (:class:`SpeedScaledAgent`; as
+    is for a scale of 1). Module-level, so a ``functools.partial`` of it goes to worker processes."""
+    from cosurgeon.agents.registry import shared_control_agent
+
+    agent = shared_control_agent(spec, config)
+    return agent if scale == 1.0 else SpeedScaledAgent(agent, scale)
 
 
 def summarise_study(
@@ -194,7 +249,6 @@ def predict(
         ConfigError: no variant named ``calibrated``, fewer than 1 participant, or a ``given`` database that does
             not exist or holds fewer than ``participants`` people.
     """
-    from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.study.calibration import load_calibration
     from cosurgeon.study.protocol import get_protocol
@@ -228,10 +282,9 @@ def predict(
             factory = cal.factory(theta)
             if v.pedal_modes is not None:
                 factory = dataclasses.replace(factory, pedal_modes=v.pedal_modes)
-            cfg = dataclasses.replace(base, d_min=base.d_min * v.d_scale, d_max=base.d_max * v.d_scale,
-                                      max_speed=base.max_speed * v.speed_scale)  # fmt: skip
+            cfg = dataclasses.replace(base, d_min=base.d_min * v.d_scale, d_max=base.d_max * v.d_scale)
             db = out / f"predict-{protocol}-{v.name}.db"
-            run_study(db, proto, participants, seed, functools.partial(shared_control_agent, agent), cfg,
+            run_study(db, proto, participants, seed, functools.partial(speed_scaled_agent, agent, v.speed_scale), cfg,
                       agent_name=agent, progress=progress, surgeons=factory, agent_alone=False,
                       backend=backend)  # fmt: skip
         with StudyDB.open(db, create=False) as sdb:
