@@ -310,3 +310,35 @@ def test_kill_9_of_study_run_leaves_no_worker_behind(tmp_path: Path) -> None:
     finally:
         for pid in session_members(proc.pid):
             os.kill(pid, signal.SIGKILL)
+
+
+def test_repeated_blocks_seed_each_attempt_by_block_and_attempt_so_variants_stay_paired(tmp_path: Path) -> None:
+    """In the simulation protocol a block repeats until three successes. Its attempts are seeded by (block, attempt),
+    not by the running trial index: a study in which one mode needs more attempts (a prediction variant) gives the
+    later blocks the same seeds, so they are the same trials."""
+    from cosurgeon.control.shared import run_trial
+    from cosurgeon.operators.simulated import SimulatedSurgeon, SurgeonParams
+
+    ok = run_trial(SimulatedSurgeon(SurgeonParams()), None, "fc", "far", "none", seed=1,
+                   config=SharedControlConfig(time_limit=200.0))  # fmt: skip
+    bad = run_trial(SimulatedSurgeon(SurgeonParams()), None, "fc", "far", "none", seed=1,
+                    config=SharedControlConfig(time_limit=0.1))  # fmt: skip
+    assert ok.status == "success" and bad.status == "timeout"
+
+    def study(db: Path, sup_failures: int) -> list[tuple[str, int]]:
+        seen: list[tuple[str, int]] = []
+
+        def fake(operator: object, agent: object, mode: str, target: str, obstacle: str, seed: int,
+                 **kw: object) -> object:  # fmt: skip
+            seen.append((mode, int(seed)))
+            failed_sups = sum(1 for m, _ in seen[:-1] if m == "sup")
+            return bad if mode == "sup" and failed_sups < sup_failures else ok
+
+        run_study(db, get_protocol("simulation"), 1, 3, agent, CFG, agent_alone=False, run_one=fake)
+        return seen
+
+    quick, slow = study(tmp_path / "a.db", 0), study(tmp_path / "b.db", 2)
+    assert sum(m == "sup" for m, _ in slow) == sum(m == "sup" for m, _ in quick) + 2  # two more SUP attempts
+    later = [s for m, s in quick if m != "sup"]
+    assert later == [s for m, s in slow if m != "sup"]  # the other blocks: the same seeds, in the same order
+    assert len(set(s for _, s in slow)) == len(slow)  # every attempt its own seed

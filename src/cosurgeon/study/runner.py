@@ -45,6 +45,7 @@ if TYPE_CHECKING:
 __all__ = [
     "ParticipantSource",
     "SurgeonSource",
+    "attempt_seed",
     "next_slot",
     "participant_done",
     "planned_trials",
@@ -57,8 +58,18 @@ __all__ = [
 
 
 def trial_seed(study_seed: int, participant: int, trial_index: int) -> int:
-    """Deterministic per-trial seed."""
+    """Deterministic per-trial seed of a block with a fixed number of trials (by the trial's running index)."""
     return int(np.random.SeedSequence([study_seed, participant, trial_index]).generate_state(1)[0])
+
+
+def attempt_seed(study_seed: int, participant: int, block: int, attempt: int) -> int:
+    """Deterministic seed of an attempt in a block that repeats until successes, by its block and attempt number.
+
+    Not by the running trial index: that depends on how many attempts the earlier blocks took, so two studies of the
+    same people that differ in one mode (a prediction variant) would give every later block other seeds. Keyed by
+    (block, attempt), the later blocks keep their seeds, and the variants stay a paired comparison.
+    """
+    return int(np.random.SeedSequence([study_seed, participant, 7_333, block, attempt]).generate_state(1)[0])
 
 
 def next_slot(blocks: list[Block], done: list[dict[str, Any]]) -> tuple[int, TrialSpec] | None:
@@ -282,7 +293,10 @@ def _run_participant(
             return False
         block_i, spec = slot
         index = len(done)
-        tseed = trial_seed(study_seed, participant, index)
+        if blocks[block_i].until_successes:
+            tseed = attempt_seed(study_seed, participant, block_i, sum(int(t["block"]) == block_i for t in done))
+        else:
+            tseed = trial_seed(study_seed, participant, index)
         if before_trial is not None:
             before_trial(index, spec)
         agent = None if spec.mode == "fc" else make_agent(config)
