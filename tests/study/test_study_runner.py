@@ -342,3 +342,20 @@ def test_repeated_blocks_seed_each_attempt_by_block_and_attempt_so_variants_stay
     later = [s for m, s in quick if m != "sup"]
     assert later == [s for m, s in slow if m != "sup"]  # the other blocks: the same seeds, in the same order
     assert len(set(s for _, s in slow)) == len(slow)  # every attempt its own seed
+
+
+@pytest.mark.parametrize("protocol", ["dvrk", "simulation"])
+def test_a_study_of_some_modes_runs_the_full_studys_very_trials(tmp_path: Path, protocol: str) -> None:
+    """`modes=` empties the other test blocks but keeps them in the order, so each trial keeps its seed: the SUP
+    trials of a SUP-only study are the full study's SUP trials (what the prediction variants rely on)."""
+    cfg = SharedControlConfig(time_limit=4.0)
+    full_db, sup_db = tmp_path / "full.db", tmp_path / "sup.db"
+    run_study(full_db, get_protocol(protocol), 1, 5, agent, cfg, agent_alone=False)
+    status = run_study(sup_db, get_protocol(protocol), 1, 5, agent, cfg, agent_alone=False, modes=("sup",))
+    keys = ("mode", "target", "obstacle", "seed", "status", "completion_time", "hand_path")
+    with StudyDB.open(full_db, create=False) as a, StudyDB.open(sup_db, create=False) as b:
+        full, sup = a.trials(), b.trials()
+        assert "modes" in b.meta()["config"]
+    pick = [{k: r[k] for k in keys} for r in full if r["mode"] == "sup" or r["phase"] == "training"]
+    assert [{k: r[k] for k in keys} for r in sup] == pick and any(r["mode"] == "sup" for r in sup)
+    assert status["complete"] and status["trials_completed"] == len(pick)

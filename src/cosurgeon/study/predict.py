@@ -77,6 +77,8 @@ class Variant:
         d_scale: D_min and D_max of eq. (2) times this.
         speed_scale: the agent's translation commands times this (:class:`SpeedScaledAgent`), within the robot's
             speed cap; the cap and the operator's commands stay as they are, so FC is unchanged.
+        modes: the modes the change can act on; only their test blocks are simulated again, the others are the
+            calibrated variant's very trials (same people, same seeds, same model). None: every mode.
     """
 
     name: str
@@ -85,17 +87,31 @@ class Variant:
     pedal_modes: tuple[str, ...] | None = None
     d_scale: float = 1.0
     speed_scale: float = 1.0
+    modes: tuple[str, ...] | None = None
 
 
 VARIANTS: tuple[Variant, ...] = (
     Variant("calibrated", "the calibration's posterior median and the documented defaults"),
     Variant("posterior-1", "a posterior draw of the calibration", posterior_draw=0),
     Variant("posterior-2", "another posterior draw of the calibration", posterior_draw=1),
-    Variant("no-pedal-in-sup", "the surgeon never takes over with the pedal in SUP", pedal_modes=("seg-s", "seg-a")),
-    Variant("d-half", "D_min and D_max halved (2.5 and 10 mm)", d_scale=0.5),
-    Variant("d-double", "D_min and D_max doubled (10 and 40 mm)", d_scale=2.0),
-    Variant("agent-slow", "the agent moves at 0.7 times its own speed", speed_scale=0.7),
-    Variant("agent-fast", "the agent moves at 1.4 times its own speed, within the robot's cap", speed_scale=1.4),
+    Variant(
+        "no-pedal-in-sup",
+        "the surgeon never takes over with the pedal in SUP",
+        pedal_modes=("seg-s", "seg-a"),
+        modes=("sup",),
+    ),
+    # Eq. (2) arbitrates in SUP and in SEG-S's supervised approach; SEG-A's agent drives alone (Table I).
+    Variant("d-half", "D_min and D_max halved (2.5 and 10 mm)", d_scale=0.5, modes=("sup", "seg-s")),
+    Variant("d-double", "D_min and D_max doubled (10 and 40 mm)", d_scale=2.0, modes=("sup", "seg-s")),
+    Variant(
+        "agent-slow", "the agent moves at 0.7 times its own speed", speed_scale=0.7, modes=("sup", "seg-s", "seg-a")
+    ),
+    Variant(
+        "agent-fast",
+        "the agent moves at 1.4 times its own speed, within the robot's cap",
+        speed_scale=1.4,
+        modes=("sup", "seg-s", "seg-a"),
+    ),
 )
 
 
@@ -271,6 +287,7 @@ def predict(
     draws = cal.draws(max([v.posterior_draw or 0 for v in variants]) + 1, seed=seed)
     base = SharedControlConfig(time_limit=proto.time_limit)
     results: dict[str, dict[str, dict[str, float | None]]] = {}
+    rows_of: dict[str, list[dict[str, Any]]] = {}
     full: dict[str, dict[str, float | None]] = {}
     sizes: dict[str, int] = {}
     out.mkdir(parents=True, exist_ok=True)
@@ -286,9 +303,16 @@ def predict(
             db = out / f"predict-{protocol}-{v.name}.db"
             run_study(db, proto, participants, seed, functools.partial(speed_scaled_agent, agent, v.speed_scale), cfg,
                       agent_name=agent, progress=progress, surgeons=factory, agent_alone=False,
-                      backend=backend)  # fmt: skip
+                      backend=backend, modes=v.modes)  # fmt: skip
         with StudyDB.open(db, create=False) as sdb:
             rows = list(sdb.trials())
+        if v.modes is not None and v.name not in given:
+            # The modes this variant cannot change are the calibrated variant's very trials (its first people).
+            if "calibrated" not in rows_of:
+                raise ConfigError("variants with a mode subset need the 'calibrated' variant first")
+            rows = rows + [r for r in rows_of["calibrated"] if r["mode"] not in v.modes and r.get("phase") == "test"
+                           and int(r["participant"]) < participants]  # fmt: skip
+        rows_of[v.name] = rows
         n = len({int(r["participant"]) for r in rows})
         if n < participants:
             raise ConfigError(f"{db} holds {n} participants, fewer than the {participants} of each variant")

@@ -52,6 +52,7 @@ __all__ = [
     "run_person",
     "run_study",
     "simulated_participants",
+    "slot_seed",
     "study_status",
     "trial_seed",
 ]
@@ -60,6 +61,20 @@ __all__ = [
 def trial_seed(study_seed: int, participant: int, trial_index: int) -> int:
     """Deterministic per-trial seed of a block with a fixed number of trials (by the trial's running index)."""
     return int(np.random.SeedSequence([study_seed, participant, trial_index]).generate_state(1)[0])
+
+
+def slot_seed(study_seed: int, participant: int, block: int, attempt: int, repeated: bool) -> int:
+    """The seed of a trial slot, by its block and its number within the block (never by outcomes of other blocks).
+
+    A block that repeats until successes: :func:`attempt_seed`. A fixed block: :func:`trial_seed` of the block index
+    for its first trial (which is the running index in protocols of one-trial blocks, as the dVRK protocol's), and of
+    ``(block, trial)`` for the others. So skipping or repeating other blocks never changes a slot's seed.
+    """
+    if repeated:
+        return attempt_seed(study_seed, participant, block, attempt)
+    if attempt == 0:
+        return trial_seed(study_seed, participant, block)
+    return int(np.random.SeedSequence([study_seed, participant, 7_334, block, attempt]).generate_state(1)[0])
 
 
 def attempt_seed(study_seed: int, participant: int, block: int, attempt: int) -> int:
@@ -228,6 +243,18 @@ class SurgeonSource:
         return config_dict(self.factory)
 
 
+def _only(blocks: list[Block], modes: Sequence[str] | None) -> list[Block]:
+    """``blocks`` with the test blocks of modes outside ``modes`` emptied (no trial; training blocks always run).
+
+    They stay in the order, so every other block keeps its index, and so its trials their seeds
+    (:func:`slot_seed`): a study of some modes runs the very trials the full study runs for them."""
+    if modes is None:
+        return blocks
+    keep = set(modes)
+    return [b if b.phase != "test" or b.mode in keep else dataclasses.replace(b, trials=0, until_successes=0)
+            for b in blocks]  # fmt: skip
+
+
 def _as_fields(params: Any) -> dict[str, Any]:
     """A participant's parameters as stored: a dataclass's fields, or a dict as is."""
     if dataclasses.is_dataclass(params) and not isinstance(params, type):
@@ -248,9 +275,9 @@ def planned_trials(protocol: Protocol, study_seed: int, participants: int) -> li
         for i, b in enumerate(protocol.blocks(int(pseed))):
             if b.until_successes:
                 raise ConfigError(f"protocol {protocol.name!r} repeats blocks until successes; its slots are not fixed")
-            for _ in range(b.trials):
+            for j in range(b.trials):
                 spec = TrialSpec(i, b.phase, b.mode, b.target, b.obstacle)
-                seed = trial_seed(study_seed, p, index)
+                seed = slot_seed(study_seed, p, i, j, False)
                 out.append({"participant": p, "index": index, "spec": spec, "seed": seed, "params": params})
                 index += 1
     return out
@@ -293,10 +320,8 @@ def _run_participant(
             return False
         block_i, spec = slot
         index = len(done)
-        if blocks[block_i].until_successes:
-            tseed = attempt_seed(study_seed, participant, block_i, sum(int(t["block"]) == block_i for t in done))
-        else:
-            tseed = trial_seed(study_seed, participant, index)
+        tseed = slot_seed(study_seed, participant, block_i, sum(int(t["block"]) == block_i for t in done),
+                          bool(blocks[block_i].until_successes))  # fmt: skip
         if before_trial is not None:
             before_trial(index, spec)
         agent = None if spec.mode == "fc" else make_agent(config)
@@ -402,6 +427,7 @@ def run_study(
     backend: Backend | None = None,
     source: ParticipantSource | None = None,
     run_one: RunOne | None = None,
+    modes: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) a study with ``participants`` simulated participants; returns :func:`study_status`.
 
@@ -429,6 +455,8 @@ def run_study(
             local processes (``workers``). Its workers write to the database, so it must share this file system.
         source: where the participants come from (:class:`ParticipantSource`: their parameters and the operator of
             each trial); default :class:`SurgeonSource` (the simulated surgeons). Not with ``surgeons``.
+        modes: run the test blocks of these modes only (the others stay in each participant's order, empty, so every
+            trial has the seed it has in the full study); None: all.
         run_one: runs one trial, as for :func:`run_person`; default
             :func:`cosurgeon.control.shared.run_trial`. Picklable when the participants run in parallel.
     """
@@ -464,15 +492,17 @@ def run_study(
             "agent_alone": agent_alone,
             "robot": robot,
         }
+        if modes is not None:
+            cfg_dict["modes"] = sorted(set(modes))
         db.bind(protocol.name, seed, cfg_dict, package_versions())
         params = list(people.participants(seed, participants))
         if len(params) != participants:
             raise ConfigError(f"the participant source gave {len(params)} participants, not {participants}")
         pseeds = _simulated_seeds(seed, participants)
-        blocks = [protocol.blocks(int(s)) for s in pseeds]
+        blocks = [_only(protocol.blocks(int(s)), modes) for s in pseeds]
         for p in range(participants):
             _register(db, p, int(pseeds[p]), "simulated", _as_fields(params[p]), blocks[p])
-        total_min = sum(protocol.minimum_trials(int(s)) for s in pseeds)
+        total_min = sum(sum(b.until_successes or b.trials for b in bl) for bl in blocks)
         with Progress(disable=not progress) as bar:
             task = bar.add_task(f"study {protocol.name}", total=total_min, completed=len(db.trials()))
             if (backend is None and workers == 1) or max_trials is not None or participants == 1:
