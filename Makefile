@@ -33,8 +33,8 @@ $(LOCKED): $(CONSTRAINTS) pyproject.toml scripts/install-system-deps.sh
 install: $(STAMP)
 
 ## The main job: the paper end to end with the shipped agents (demonstrations, generalisation test, both simulated
-## studies, report in out/reproduce/report/index.html), with the package versions of constraints.txt. About 14 minutes
-## on 2 cores (measured: 14.1); rerun to resume.
+## studies with calibrated people, their predictions, report in out/reproduce/report/index.html), with the package
+## versions of constraints.txt. cosurgeon reproduce took 14.5 minutes on 2 cores (plus the install); rerun to resume.
 reproduce: $(LOCKED)
 	$(BIN)/cosurgeon reproduce --out out/reproduce
 
