@@ -31,10 +31,12 @@ def test_quick_reproduce_end_to_end_and_resume(tmp_path: Path) -> None:
     # The calibrated studies are the predictions; one variant at one participant gives each its interval.
     assert rec["config"]["surgeons"] == "calibrated"
     assert index.count("predictions from the FC-only calibration") == 2
-    for study, n in (("simulation", 2), ("dvrk", 3)):
+    for study, n in (("simulation", 1), ("dvrk", 2)):
         pred = json.loads((out / "predictions" / f"predictions-{study}.json").read_text())
         assert pred["prediction_participants"] == n and pred["participants"] == 1
-        assert set(pred["variants"]) == {"calibrated", "no-pedal-in-sup"}
+        assert set(pred["variants"]) == {"calibrated", "d-double"}
+        fc = pred["predictions"]["fc"]["completion_time_s"]["variants"]
+        assert fc["d-double"] == fc["calibrated"]  # FC is not re-run: the study's very trials
         assert not (out / "predictions" / f"predict-{study}-calibrated.db").exists()  # the study itself
     for study in ("simulation", "dvrk"):
         assert (out / "report" / study / "report.html").is_file()

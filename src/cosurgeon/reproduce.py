@@ -140,18 +140,19 @@ class ReproduceConfig:
 
     @classmethod
     def quick_budget(cls, **overrides: Any) -> ReproduceConfig:
-        """The ``--quick`` settings: 40 starts, 2 simulation-study and 3 dVRK-study participants, the protocols' own
-        trial limits, and one prediction variant (no pedal in SUP) with one participant. (A shorter limit would make
-        quick runs slower, not faster: the simulation protocol repeats a block until three successful transfers, so
-        every censored trial costs another attempt.)"""
+        """The ``--quick`` settings (a CI smoke run of about 3 minutes): 40 starts, 1 simulation-study and 2
+        dVRK-study participants, the protocols' own trial limits, and one prediction variant (D_min and D_max doubled,
+        which re-runs SUP and SEG-S) with one participant. (A shorter limit would make quick runs slower, not faster:
+        the simulation protocol repeats a block until three successful transfers, so every censored trial costs
+        another attempt. The calibrated simulation-study people take minutes per block, hence one.)"""
         base: dict[str, Any] = {
             "quick": True,
             "n_starts": 40,
-            "sim_participants": 2,
-            "dvrk_participants": 3,
+            "sim_participants": 1,
+            "dvrk_participants": 2,
             "time_limit": None,
             "predict_participants": 1,
-            "predict_variants": ("no-pedal-in-sup",),
+            "predict_variants": ("d-double",),
         }
         base.update(overrides)
         return cls(**base)

@@ -114,7 +114,7 @@ def stats(csv_path: Path, dv: str, within: str, subject: str, control: str | Non
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--retrain", is_flag=True, help="Train the four learners from scratch instead of the shipped agents.")
 @click.option(
-    "--quick", is_flag=True, help="A small budget for CI (40 starts; 2 simulation-study and 3 dVRK-study participants)."
+    "--quick", is_flag=True, help="A small budget for CI (40 starts; 1 simulation-study and 2 dVRK-study participants)."
 )
 @click.option("--n-starts", type=click.IntRange(min=1), default=None, help="Generalisation-test starts [1000].")
 @click.option("--sim-participants", type=click.IntRange(min=1), default=None, help="Simulation study [8].")
