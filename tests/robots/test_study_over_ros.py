@@ -21,7 +21,10 @@ def _stored(db: Path) -> list[tuple[int, int, str]]:
     if not db.exists():
         return []
     with sqlite3.connect(db) as c:
-        return c.execute("SELECT participant, trial_index, status FROM trials ORDER BY trial_index").fetchall()
+        try:
+            return c.execute("SELECT participant, trial_index, status FROM trials ORDER BY trial_index").fetchall()
+        except sqlite3.OperationalError:  # the study has created the file but not its tables yet
+            return []
 
 
 def _study(env: dict[str, str], arm: str, db: Path, *extra: str) -> subprocess.Popen[str]:
