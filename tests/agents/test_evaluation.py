@@ -139,6 +139,7 @@ def test_write_generalization_records_every_start(tmp_path: Path) -> None:
     assert saved["success"]["expert"] == [True, True]
     assert record["agents"]["expert"] == {
         "successes": 2,
+        "clean_successes": 2,
         "n": 2,
         "rate": 1.0,
         "mean_steps": saved["agents"]["expert"]["mean_steps"],

@@ -5,6 +5,12 @@ reachable part of the workspace box, ``x in [-0.10, 0.10]``, ``y in [-0.065, 0.0
 random yaw in [-pi/2, pi/2]. The block and the goal are as in the demonstrations: the block on the start peg, the
 goal the demonstrations' target. Starts the PSM cannot reach, or that put the tool in the obstacle, are redrawn. Every
 agent runs from the same starts. A start counts as a success when the episode ends with the block on the goal peg.
+
+With randomised obstacle poses (demonstrations recorded with ``--obstacle-poses random``), every start also draws the
+physical obstacle's pose from :data:`~cosurgeon.sim.scene.OBSTACLE_POSE_RANGE`, from a random stream of its own
+(``(seed, 1)``), so that the poses differ from any training run's; the episodes run on version 2 observations. Each
+result then also counts the *clean* successes: the paper's success, "a transfer without failures", i.e. without a
+collision with the obstacle on the way.
 """
 
 from __future__ import annotations
@@ -39,17 +45,32 @@ GENERALIZATION_BOX: tuple[tuple[float, float, float], tuple[float, float, float]
 )
 
 
-def generalization_starts(n: int, seed: int, target: str = "far", obstacle: str = "none") -> list[dict[str, Any]]:
-    """``n`` start-state option dicts, the same for a given ``(n, seed, target, obstacle)``."""
+def generalization_starts(
+    n: int, seed: int, target: str = "far", obstacle: str = "none", obstacle_poses: str = "fixed"
+) -> list[dict[str, Any]]:
+    """``n`` start-state option dicts, the same for a given ``(n, seed, target, obstacle, obstacle_poses)``.
+
+    With ``obstacle_poses="random"`` each also holds an ``obstacle_pose`` ``[x, y, yaw]``; the tool starts are the
+    same as with fixed poses except where a start falls in the moved obstacle and is redrawn.
+    """
     from cosurgeon.envs.peg_transfer import PegTransferEnv
+    from cosurgeon.sim.scene import sample_obstacle_pose
 
     env = PegTransferEnv(target=target, obstacle=obstacle)
     rng = np.random.default_rng(seed)
+    pose_rng = np.random.default_rng([seed, 1])
     lo, hi = (np.array(b) for b in GENERALIZATION_BOX)
     starts: list[dict[str, Any]] = []
+    pose: list[float] | None = None
     while len(starts) < n:
+        if obstacle_poses == "random" and pose is None:
+            centre, yaw = sample_obstacle_pose(env.layout, pose_rng)
+            pose = [float(centre[0]), float(centre[1]), float(yaw)]
         p = rng.uniform(lo, hi)
-        opts = {"tip_pos": p.tolist(), "tip_yaw": float(rng.uniform(-math.pi / 2, math.pi / 2))}
+        opts: dict[str, Any] = {"tip_pos": p.tolist(), "tip_yaw": float(rng.uniform(-math.pi / 2, math.pi / 2))}
+        if pose is not None:
+            opts["obstacle_pose"] = pose
+            env.sim.set_obstacle_pose(pose[:2], pose[2])
         if env.sim.obstacle_blocks(p, margin=0.012):
             continue
         try:
@@ -57,6 +78,7 @@ def generalization_starts(n: int, seed: int, target: str = "far", obstacle: str 
         except StartStateError:
             continue
         starts.append(opts)
+        pose = None
     env.close()
     return starts
 
@@ -77,30 +99,36 @@ def evaluate_generalization(
         progress: show a progress bar.
 
     Returns:
-        name -> ``{"successes": k, "n": n, "rate": k / n, "success": [bool per start], "mean_steps": ...}``.
+        name -> ``{"successes": k, "n": n, "rate": k / n, "success": [bool per start], "clean": [bool per start]
+        (a success without a failure event), "clean_successes": ..., "mean_steps": ...}``. Starts that carry an
+        ``obstacle_pose`` run on version 2 observations (the obstacle-aware agents read them; the others ignore it).
     """
     from rich.progress import Progress
 
     from cosurgeon.envs.peg_transfer import PegTransferEnv
     from cosurgeon.envs.rollout import rollout
 
-    env = PegTransferEnv(target=target, obstacle=obstacle)
+    moved = any("obstacle_pose" in s for s in starts)
+    env = PegTransferEnv(target=target, obstacle=obstacle, obs_version=2 if moved else 1)
     out: dict[str, dict[str, Any]] = {}
     with Progress(disable=not progress, transient=True) as bar:
         for name, policy in agents.items():
             task = bar.add_task(f"generalisation: {name}", total=len(starts))
-            flags, steps = [], []
+            flags, clean, steps = [], [], []
             for opts in starts:
                 res = rollout(env, policy, options=dict(opts))
                 flags.append(bool(res.success))
+                clean.append(bool(res.success) and not res.failures)
                 steps.append(res.steps)
                 bar.advance(task)
             k = int(sum(flags))
             out[name] = {
                 "successes": k,
+                "clean_successes": int(sum(clean)),
                 "n": len(starts),
                 "rate": k / max(1, len(starts)),
                 "success": flags,
+                "clean": clean,
                 "steps": steps,
                 "mean_steps": float(np.mean(steps)) if steps else math.nan,
             }
@@ -108,13 +136,14 @@ def evaluate_generalization(
     return out
 
 
-def _evaluate_chunk(target: str, obstacle: str, item: tuple[str, list[dict[str, Any]]]) -> list[tuple[bool, int]]:
-    """Worker: load the agent ``item[0]`` and run it from the starts ``item[1]``; (success, steps) per start."""
+def _evaluate_chunk(target: str, obstacle: str, item: tuple[str, list[dict[str, Any]]]) -> list[tuple[bool, int, bool]]:
+    """Worker: load the agent ``item[0]`` and run it from the starts ``item[1]``; (success, steps, clean) per
+    start."""
     from cosurgeon.agents.registry import load_policy
 
     spec, starts = item
     res = evaluate_generalization({spec: load_policy(spec)}, starts, target, obstacle)[spec]
-    return list(zip(res["success"], res["steps"], strict=True))
+    return list(zip(res["success"], res["steps"], res["clean"], strict=True))
 
 
 def _worker_spec(spec: str) -> str:
@@ -132,6 +161,8 @@ def run_generalization(
     workers: int = 1,
     progress: bool = False,
     backend: Backend | None = None,
+    obstacle_poses: str = "fixed",
+    obs_version: int = 1,
 ) -> tuple[list[dict[str, Any]], dict[str, dict[str, Any]]]:
     """The generalisation test for agents given by name or path (``expert``, shipped names, checkpoints).
 
@@ -145,6 +176,8 @@ def run_generalization(
         workers: local processes when no ``backend`` is given (1: in this process).
         progress: show a progress bar.
         backend: where the chunks run (:mod:`cosurgeon.backend`); it is left open for the caller to close.
+        obstacle_poses: ``fixed``, or ``random`` to draw an obstacle pose per start (see the module docstring).
+        obs_version: accepted for the demonstrations' env arguments; the starts decide the observations.
 
     Returns:
         ``(starts, results)`` with ``results`` as from :func:`evaluate_generalization`.
@@ -156,7 +189,7 @@ def run_generalization(
     from cosurgeon.agents.registry import load_policy
     from cosurgeon.backend import LocalBackend
 
-    starts = generalization_starts(n_starts, seed, target, obstacle)
+    starts = generalization_starts(n_starts, seed, target, obstacle, obstacle_poses)
     for a in agents:
         load_policy(a)  # fail early, with the loader's message, on a missing or corrupt agent
     own = backend is None
@@ -182,14 +215,17 @@ def run_generalization(
         mine = [
             pair for (name, _, _), chunk_pairs in zip(items, pairs, strict=True) if name == a for pair in chunk_pairs
         ]
-        flags = [bool(ok) for ok, _ in mine]
+        flags = [bool(ok) for ok, _, _ in mine]
+        clean = [bool(c) for _, _, c in mine]
         results[a] = {
             "successes": int(sum(flags)),
+            "clean_successes": int(sum(clean)),
             "n": len(starts),
             "rate": sum(flags) / max(1, len(starts)),
             "success": flags,
-            "steps": [int(k) for _, k in mine],
-            "mean_steps": float(np.mean([k for _, k in mine])) if mine else math.nan,
+            "clean": clean,
+            "steps": [int(k) for _, k, _ in mine],
+            "mean_steps": float(np.mean([k for _, k, _ in mine])) if mine else math.nan,
         }
     return starts, results
 
@@ -228,7 +264,7 @@ def write_generalization(
         {"agents": names, "n_starts": n_starts, **env_kwargs},
         seed,
         backend=(backend.describe() if backend is not None else {"name": "local", "workers": workers}),
-        agents={n: {k: v for k, v in r.items() if k not in ("success", "steps")} for n, r in results.items()},
+        agents={n: {k: v for k, v in r.items() if k not in ("success", "steps", "clean")} for n, r in results.items()},
         figures=[str(f) for f in figs],
     )
     write_json(

@@ -18,6 +18,16 @@ slice           size   meaning
 ``16``          1      block-centre height above 3 cm, divided by 3 cm
 ==============  =====  ==========================================================================================
 
+Version 2 observations (25,, with the obstacle; ``PegTransferEnv(obs_version=2)``) map through
+:func:`obstacle_task_features` to these 17 followed by 8 obstacle features (``TASK_OBSTACLE_FEATURE_DIM = 25``):
+
+==============  =====  ==========================================================================================
+``17:20``       3      obstacle base centre minus tool tip, divided by 0.05 m; z is the obstacle's top minus the tip
+``20:22``       2      obstacle centre minus goal peg (x, y), divided by 0.05 m
+``22:24``       2      ``cos 2 psi``, ``sin 2 psi`` of the obstacle yaw ``psi`` (the box is symmetric under a half turn)
+``24``          1      physical-obstacle flag (0 or 1); without a physical obstacle the eight are zeros
+==============  =====  ==========================================================================================
+
 The jaws are symmetric, so a yaw error of ``e`` and ``e + pi`` grasp alike; the error is wrapped to
 ``[-pi/2, pi/2)``. The map is a pure function of one observation and is the same for every learner that uses it
 (GAIL, Random GAIL and tGAIL, their discriminators included), so their comparison is unaffected.
@@ -32,9 +42,11 @@ from numpy.typing import NDArray
 
 from cosurgeon.envs.observation import OBS_LAYOUT
 
-__all__ = ["TASK_FEATURE_DIM", "block_yaw", "task_features"]
+__all__ = ["TASK_FEATURE_DIM", "TASK_OBSTACLE_FEATURE_DIM", "block_yaw", "obstacle_task_features", "task_features"]
 
 TASK_FEATURE_DIM = 17
+TASK_OBSTACLE_FEATURE_DIM = 25
+_OBSTACLE_TOP = 0.05  # [m], SceneLayout's obstacle height (base 0.03 + soft top 0.02)
 
 _COARSE = 0.05  # [m]
 _FINE = 0.004  # [m]
@@ -57,10 +69,12 @@ def task_features(obs: NDArray[np.floating]) -> NDArray[np.float32]:
     o = np.asarray(obs, dtype=np.float64)
     if o.shape == (19,):
         return _task_features_one(o)
+    if o.shape == (25,):  # a version 2 observation: its first 19 values are version 1's
+        return _task_features_one(o[:19])
     single = o.ndim == 1
     o = np.atleast_2d(o)
-    if o.shape[1] != 19:
-        raise ValueError(f"task_features expects observations of size 19, got {o.shape[1]}")
+    if o.shape[1] not in (19, 25):
+        raise ValueError(f"task_features expects observations of size 19 (or 25), got {o.shape[1]}")
     rel_tab = o[:, OBS_LAYOUT["block_rel"]]
     block = o[:, OBS_LAYOUT["block_pos"]]
     rel_goal = o[:, OBS_LAYOUT["goal_pos"]] - block
@@ -123,3 +137,31 @@ def _task_features_one(o: NDArray[np.float64]) -> NDArray[np.float32]:
         ],
         dtype=np.float32,
     )
+
+
+def obstacle_task_features(obs: NDArray[np.floating]) -> NDArray[np.float32]:
+    """Task-frame features with the obstacle (see the module's second table) of one (25,) version 2 observation or
+    a batch (N, 25).
+
+    Returns:
+        (25,) or (N, 25) float32: :func:`task_features` followed by the 8 obstacle features.
+    """
+    o = np.asarray(obs, dtype=np.float64)
+    single = o.ndim == 1
+    o = np.atleast_2d(o)
+    if o.shape[1] != 25:
+        raise ValueError(
+            f"an obstacle-aware agent needs version 2 observations (size 25, with the obstacle), got size {o.shape[1]}"
+        )
+    base = np.atleast_2d(task_features(o))
+    phys = o[:, 23:24]
+    centre = o[:, 19:22]
+    tip = o[:, OBS_LAYOUT["tip_pos"]]
+    rel_tip = np.concatenate([centre[:, :2] - tip[:, :2], centre[:, 2:3] + _OBSTACLE_TOP - tip[:, 2:3]], axis=1)
+    rel_goal = centre[:, :2] - o[:, OBS_LAYOUT["goal_pos"]][:, :2]
+    psi = o[:, 22:23]
+    extra = np.concatenate(
+        [rel_tip / _COARSE, rel_goal / _COARSE, np.cos(2 * psi), np.sin(2 * psi), np.ones_like(psi)], axis=1
+    ) * (phys > 0.5)
+    f = np.concatenate([base, extra], axis=1).astype(np.float32)
+    return f[0] if single else f

@@ -61,10 +61,15 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from cosurgeon.agents.features import TASK_FEATURE_DIM, task_features
+from cosurgeon.agents.features import (
+    TASK_FEATURE_DIM,
+    TASK_OBSTACLE_FEATURE_DIM,
+    obstacle_task_features,
+    task_features,
+)
 from cosurgeon.agents.weights import ACTOR_JSON, Actor, actor_from_sb3, file_stamp, read_actor, write_actor
 from cosurgeon.data.demos import Trajectory
-from cosurgeon.envs.observation import OBS_LAYOUT
+from cosurgeon.envs.observation import OBS_DIM, OBS_LAYOUT, extend_observation, obstacle_descriptor
 from cosurgeon.errors import ConfigError, CosurgeonError, optional_imports, require
 from cosurgeon.provenance import run_record, write_json
 
@@ -176,7 +181,9 @@ class GAILConfig:
     """PyTorch CPU threads (small networks run fastest on one)."""
     features: str = "task"
     """Input of the policy and the discriminator: ``task`` (the task-frame features of
-    :mod:`cosurgeon.agents.features`) or ``raw`` (the 19-D observation, standardised by the demonstrations)."""
+    :mod:`cosurgeon.agents.features`) or ``raw`` (the 19-D observation, standardised by the demonstrations). With
+    demonstrations of version 2 observations (``cosurgeon demos record --obstacle-poses random``), ``task`` becomes
+    ``task-obstacle``: the same features plus the obstacle's, so the agent knows where the obstacle stands."""
     disc_grad_penalty: float = 10.0
     """Weight of the zero-centred gradient penalty on the discriminator at points between expert and generator
     inputs (Gulrajani et al. 2017; Thanh-Tung et al. 2019). It keeps ``D`` smooth, so its reward keeps pointing
@@ -195,6 +202,19 @@ class GAILConfig:
     discounted return, with SB3's ``VecNormalize(norm_obs=False, norm_reward=True)``, so that the small differences
     of a near-0.5 ``D`` are not drowned by the constant part. Its statistics live in memory: a resumed run restarts
     them."""
+    log_std_final: float | None = None
+    """Late-collapse remedy (off by default): anneal the generator's exploration noise. The Gaussian policy's log
+    standard deviation is then not learned but set each iteration, linearly from ``log_std_init`` to this value, so
+    that the policy learns to succeed with the little noise it ends with, and its mean (the deployed agent) is what it
+    was trained to be. See docs/learning.md: the collapsed policies succeed when sampled and fail at their mean."""
+    contact_penalty: float = 0.0
+    """Obstacle-aware training (off by default): subtracted from the generator's reward on every step with a
+    collision or an obstacle contact event, beside the discriminator's reward. 0 leaves the discriminator alone to
+    teach the detour."""
+    tgail_obstacle_poses: int = 3
+    """tGAIL with randomised obstacle poses: each grid start point is a candidate at this many obstacle poses (the
+    nominal one and opposite corners of :data:`~cosurgeon.sim.scene.OBSTACLE_POSE_RANGE`), so the worst-start set
+    spans obstacle configurations. Trajectory candidates keep their demonstration's pose."""
     target_kl: float | None = None
     """Late-collapse remedy (off by default): PPO's ``target_kl``; an update stops its epochs early once the
     approximate KL divergence from the rollout's policy exceeds 1.5 times this, which bounds how far one noisy update
@@ -207,8 +227,10 @@ class GAILConfig:
             raise ConfigError(f"tgail_rule must be one of {', '.join(TGAIL_RULES)}, not {self.tgail_rule!r}")
         if self.features not in ("task", "raw"):
             raise ConfigError(f"features must be 'task' or 'raw', not {self.features!r}")
-        if self.disc_grad_penalty < 0 or self.bc_reg_steps < 0 or self.disc_replay < 0:
-            raise ConfigError("disc_grad_penalty, bc_reg_steps and disc_replay must be >= 0")
+        if self.disc_grad_penalty < 0 or self.bc_reg_steps < 0 or self.disc_replay < 0 or self.contact_penalty < 0:
+            raise ConfigError("disc_grad_penalty, bc_reg_steps, disc_replay and contact_penalty must be >= 0")
+        if self.tgail_obstacle_poses < 1:
+            raise ConfigError("tgail_obstacle_poses must be at least 1")
         if self.target_kl is not None and not self.target_kl > 0:
             raise ConfigError(f"target_kl must be > 0 (or None), not {self.target_kl!r}")
         for name in (
@@ -287,7 +309,7 @@ class GAILConfig:
 
 
 #: GAILConfig fields that are a float or None.
-_OPTIONAL_FLOATS = frozenset({"target_kl"})
+_OPTIONAL_FLOATS = frozenset({"target_kl", "log_std_final"})
 
 
 def _parse_like(current: Any, raw: str) -> Any:
@@ -307,7 +329,9 @@ def _parse_like(current: Any, raw: str) -> Any:
 @dataclass(frozen=True)
 class ObsNormalizer:
     """The learners' input map. ``kind="raw"``: ``(obs - mean) / std`` with statistics of the demonstrations;
-    ``kind="task"``: :func:`~cosurgeon.agents.features.task_features` (``mean``/``std`` unused)."""
+    ``kind="task"``: :func:`~cosurgeon.agents.features.task_features` (``mean``/``std`` unused);
+    ``kind="task-obstacle"``: :func:`~cosurgeon.agents.features.obstacle_task_features`, which needs version 2
+    observations (25,). ``task`` and ``raw`` read the first 19 values of a version 2 observation."""
 
     mean: NDArray[np.float32]  # (19,)
     std: NDArray[np.float32]  # (19,)
@@ -322,12 +346,24 @@ class ObsNormalizer:
     @property
     def dim(self) -> int:
         """Size of the mapped input."""
-        return TASK_FEATURE_DIM if self.kind == "task" else int(self.mean.shape[0])
+        if self.kind == "task":
+            return TASK_FEATURE_DIM
+        if self.kind == "task-obstacle":
+            return TASK_OBSTACLE_FEATURE_DIM
+        return int(self.mean.shape[0])
+
+    @property
+    def obs_version(self) -> int:
+        """The observation version the map needs (2 for ``task-obstacle``, else 1)."""
+        return 2 if self.kind == "task-obstacle" else 1
 
     def __call__(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
         if self.kind == "task":
             return task_features(obs)
-        return ((np.asarray(obs, dtype=np.float32) - self.mean) / self.std).astype(np.float32)
+        if self.kind == "task-obstacle":
+            return obstacle_task_features(obs)
+        o = np.asarray(obs, dtype=np.float32)[..., : self.mean.shape[0]]
+        return ((o - self.mean) / self.std).astype(np.float32)
 
     def to_json(self) -> dict[str, Any]:
         """JSON-ready form (``normalizer.json``)."""
@@ -358,6 +394,8 @@ def _start_from_obs(obs: NDArray[np.floating]) -> dict[str, Any]:
     opts: dict[str, Any] = {"tip_pos": tip, "tip_yaw": float(obs[OBS_LAYOUT["tip_yaw"]][0])}
     if obs[OBS_LAYOUT["grasped"]][0] > 0.5:
         opts["grasped"] = True
+    if len(obs) > OBS_DIM and obs[23] > 0.5:  # a version 2 observation with a physical obstacle: keep its pose
+        opts["obstacle_pose"] = [float(obs[19]), float(obs[20]), float(obs[22])]
     return opts
 
 
@@ -420,8 +458,9 @@ class TransverseStarts(StartStates):
         stride: int = 6,
         beta: float = 0.3,
         rule: str = "argmax",
-        is_clear: Callable[[NDArray[np.float64]], bool] | None = None,
+        is_clear: Callable[..., bool] | None = None,
         batch: int = 1,
+        obstacle_poses: Sequence[Sequence[float]] = (),
     ) -> None:
         self.candidates: list[dict[str, Any]] = []
         for t in trajectories:
@@ -433,8 +472,15 @@ class TransverseStarts(StartStates):
         yaws = -math.pi / 2 + (np.arange(n_yaw) + 0.5) * math.pi / n_yaw
         for x, y, z in itertools.product(*axes):
             p = np.array([x, y, z])
-            if is_clear is None or is_clear(p):
-                self.candidates.extend({"tip_pos": p.tolist(), "tip_yaw": float(w)} for w in yaws)
+            if not obstacle_poses:
+                if is_clear is None or is_clear(p):
+                    self.candidates.extend({"tip_pos": p.tolist(), "tip_yaw": float(w)} for w in yaws)
+                continue
+            for pose in obstacle_poses:  # obstacle_poses: the worst-start set spans obstacle configurations
+                if is_clear is None or is_clear(p, pose):
+                    self.candidates.extend(
+                        {"tip_pos": p.tolist(), "tip_yaw": float(w), "obstacle_pose": list(pose)} for w in yaws
+                    )
         self.failure = np.ones(len(self.candidates))
         self.tries = np.zeros(len(self.candidates), dtype=np.int64)
         self.beta, self.rule, self.batch = float(beta), rule, int(batch)
@@ -585,6 +631,10 @@ def update_discriminator(
     return {"disc_loss": float(np.mean(losses)), "d_expert": pe, "d_generator": pg}
 
 
+#: Events that :attr:`GAILConfig.contact_penalty` penalises.
+_CONTACT_EVENTS = frozenset({"collision", "obstacle_contact"})
+
+
 def _vec_reward_wrapper() -> type:
     with optional_imports("learn", what="GAIL training"):
         from stable_baselines3.common.vec_env import VecEnvWrapper
@@ -592,9 +642,9 @@ def _vec_reward_wrapper() -> type:
     class DiscriminatorReward(VecEnvWrapper):
         """Replaces the env reward with ``-log(1 - D(s, a))`` plus the absorbing-state bonus on termination."""
 
-        def __init__(self, venv: Any, disc: Discriminator, gamma: float) -> None:
+        def __init__(self, venv: Any, disc: Discriminator, gamma: float, contact_penalty: float = 0.0) -> None:
             super().__init__(venv)
-            self.disc, self.gamma = disc, gamma
+            self.disc, self.gamma, self.contact_penalty = disc, gamma, float(contact_penalty)
             self._obs: Any = None
             self._act: NDArray[np.float32] | None = None
             self.finished: list[tuple[int, bool]] = []  # (start id, success) of episodes that ended
@@ -614,6 +664,8 @@ def _vec_reward_wrapper() -> type:
             r = self.disc.reward(self.disc.inputs(self._obs, self._act))
             absorbing = float(self.disc.reward(self.disc.absorbing())[0])
             for i, (done, info) in enumerate(zip(dones, infos, strict=True)):
+                if self.contact_penalty and any(e["kind"] in _CONTACT_EVENTS for e in info.get("events", ())):
+                    r[i] -= self.contact_penalty
                 if done:
                     success = bool(info.get("is_success", False))
                     self.finished.append((int(info.get("start_id", -1)), success))
@@ -641,6 +693,19 @@ class GAILPolicy:
         if actor.in_dim != normalizer.dim:
             raise CosurgeonError(f"the actor takes {actor.in_dim} inputs but the normalizer gives {normalizer.dim}")
         self.actor, self.normalizer, self.name = actor, normalizer, name
+        #: 2 for an obstacle-aware agent (it reads the obstacle part of version 2 observations), else 1.
+        self.obs_version = normalizer.obs_version
+        self._scene: NDArray[np.float32] | None = None
+
+    def set_scene(self, obstacle: str, pose: tuple[Any, float] | None) -> None:
+        """Tell an obstacle-aware agent (``obs_version == 2``) where the obstacle stands, for the version 1 (19,)
+        observations of the shared-control loop and its planner; it appends them to each one. No effect otherwise.
+
+        Args:
+            obstacle: ``"none"``, ``"visual"`` or ``"physical"``. pose: (base centre (3,) [m], yaw [rad]) or None.
+        """
+        if self.obs_version == 2:
+            self._scene = obstacle_descriptor(obstacle, pose)
 
     @classmethod
     def from_model(cls, model: Any, normalizer: ObsNormalizer, name: str = "gail") -> GAILPolicy:
@@ -656,6 +721,13 @@ class GAILPolicy:
         The actor network is evaluated in NumPy, in float64, from the float32 weights: for one observation that is
         tens of microseconds, against about a millisecond through PyTorch when other processes share the cores.
         """
+        if self.obs_version == 2 and np.shape(obs)[-1] == OBS_DIM:
+            if self._scene is None:
+                raise CosurgeonError(
+                    f"the obstacle-aware agent {self.name!r} got a 19-D observation and no scene: give it version 2 "
+                    "observations (PegTransferEnv(obs_version=2)) or call set_scene(obstacle, pose) first"
+                )
+            obs = extend_observation(obs, self._scene)
         return self.actor.mean(self.normalizer(obs)).clip(-1.0, 1.0).astype(np.float32)  # = np.clip
 
     @classmethod
@@ -711,8 +783,11 @@ class SelectorContext:
     """Low corner of the env's random-start box [m]."""
     start_high: list[float]
     """High corner of the env's random-start box [m]."""
-    is_clear: Callable[[NDArray[np.float64]], bool]
-    """Whether a tool-tip position [m] keeps clear of the obstacle (valid only while the selector is built)."""
+    is_clear: Callable[..., bool]
+    """Whether a tool-tip position [m] keeps clear of the obstacle, where it stands or at an obstacle pose
+    ``(x, y, yaw)`` given as a second argument (valid only while the selector is built)."""
+    obstacle_poses: list[list[float]] = field(default_factory=list)
+    """Obstacle poses ``(x, y, yaw)`` that tGAIL's grid candidates span; empty when the obstacle does not move."""
 
 
 def _demo_starts(ctx: SelectorContext) -> StartStates:
@@ -735,6 +810,7 @@ def _transverse_starts(ctx: SelectorContext) -> StartStates:
         c.tgail_rule,
         is_clear=ctx.is_clear,
         batch=c.n_envs,
+        obstacle_poses=ctx.obstacle_poses,
     )
 
 
@@ -746,18 +822,45 @@ SELECTORS: dict[str, Callable[[SelectorContext], StartStates]] = {
 }
 
 
+def tgail_obstacle_poses(layout: Any, n: int) -> list[list[float]]:
+    """``n`` obstacle poses ``[x, y, yaw]`` [m, m, rad] for tGAIL's grid: the nominal pose, then the corners of
+    :data:`~cosurgeon.sim.scene.OBSTACLE_POSE_RANGE` (along, across, yaw each at plus or minus its half range) in a
+    fixed order, opposite corners first."""
+    from cosurgeon.sim.scene import OBSTACLE_POSE_RANGE, shifted_obstacle_pose
+
+    a, b, w = OBSTACLE_POSE_RANGE
+    corners = [(-1, 1, 1), (1, -1, -1), (1, 1, -1), (-1, -1, 1), (1, 1, 1), (-1, -1, -1), (1, -1, 1), (-1, 1, -1)]
+    shifts = [(0, 0, 0), *corners]
+    out = []
+    for k in range(n):
+        sa, sb, sw = shifts[k % len(shifts)]
+        centre, yaw = shifted_obstacle_pose(layout, sa * a, sb * b, sw * w)
+        out.append([float(centre[0]), float(centre[1]), float(yaw)])
+    return out
+
+
 def make_selector(trajectories: Sequence[Trajectory], config: GAILConfig, env_kwargs: dict[str, Any]) -> StartStates:
     """The start selector of ``config.variant`` (:data:`SELECTORS`), built against a probe ``PegTransferEnv``."""
     from cosurgeon.envs.peg_transfer import PegTransferEnv
 
     probe = PegTransferEnv(**env_kwargs)
+
+    def is_clear(p: NDArray[np.float64], pose: Sequence[float] | None = None) -> bool:
+        if pose is not None:
+            probe.sim.set_obstacle_pose(pose[:2], pose[2])
+        return not probe.sim.obstacle_blocks(p, 0.012)
+
+    poses: list[list[float]] = []
+    if probe.obstacle_poses == "random":
+        poses = tgail_obstacle_poses(probe.layout, config.tgail_obstacle_poses)
     try:
         ctx = SelectorContext(
             trajectories,
             config,
             probe.start_low.tolist(),
             probe.start_high.tolist(),
-            is_clear=lambda p: not probe.sim.obstacle_blocks(p, 0.012),
+            is_clear=is_clear,
+            obstacle_poses=poses,
         )
         return SELECTORS[config.variant](ctx)
     finally:
@@ -945,12 +1048,17 @@ def behaviour_cloning(model: Any, obs: NDArray[np.float32], act: NDArray[np.floa
 def evaluate_policy(
     policy: Any, env_kwargs: dict[str, Any], starts: Sequence[dict[str, Any] | None], seeds: Sequence[int]
 ) -> float:
-    """Fraction of episodes that succeed from the given (options, seed) starts."""
+    """Fraction of episodes that succeed from the given (options, seed) starts; with the physical obstacle, that
+    succeed without a failure event (the paper's success: "a transfer without failures")."""
     from cosurgeon.envs.peg_transfer import PegTransferEnv
     from cosurgeon.envs.rollout import rollout
 
     env = PegTransferEnv(**env_kwargs)
-    ok = sum(rollout(env, policy, seed=s, options=o).success for o, s in zip(starts, seeds, strict=True))
+    clean = env.obstacle == "physical"  # at the obstacle a success counts only without a collision (the paper's)
+    ok = 0
+    for o, s in zip(starts, seeds, strict=True):
+        res = rollout(env, policy, seed=s, options=o)
+        ok += bool(res.success) and not (clean and res.failures)
     env.close()
     return ok / max(1, len(seeds))
 
@@ -1009,6 +1117,25 @@ def make_ppo(env: Any, config: GAILConfig, seed: int) -> Any:
 def learning_rate(config: GAILConfig, iteration: int, iterations: int) -> float:
     """The PPO learning rate of an iteration: linear from ``learning_rate`` to ``lr_final_fraction`` of it."""
     return config.learning_rate * (1.0 - (1.0 - config.lr_final_fraction) * iteration / max(1, iterations - 1))
+
+
+def exploration_log_std(config: GAILConfig, iteration: int, iterations: int) -> float | None:
+    """The generator's log standard deviation for an iteration under :attr:`GAILConfig.log_std_final` (linear from
+    ``log_std_init`` at the first iteration to ``log_std_final`` at the last), or None when it is learned."""
+    if config.log_std_final is None:
+        return None
+    frac = iteration / max(1, iterations - 1)
+    return config.log_std_init + (config.log_std_final - config.log_std_init) * min(1.0, frac)
+
+
+def set_exploration(model: Any, log_std: float) -> None:
+    """Fix the PPO policy's (state-independent) log standard deviation to ``log_std`` and stop PPO learning it.
+
+    ``policy.log_std`` is the public parameter of SB3's Gaussian policies; without a gradient, Adam leaves it alone.
+    """
+    param = model.policy.log_std
+    param.requires_grad_(False)
+    param.data.fill_(float(log_std))
 
 
 def set_learning_rate(model: Any, lr: float) -> None:
@@ -1153,11 +1280,14 @@ def train_gail(
     kwargs.setdefault("target", "far")
     kwargs.setdefault("obstacle", "none")
     train_kwargs = dict(kwargs, time_limit=config.time_limit)
-    normalizer = ObsNormalizer.from_demos(trajectories, config.features)
+    features = config.features
+    if features == "task" and trajectories[0].observations.shape[1] > OBS_DIM:
+        features = "task-obstacle"  # version 2 demonstrations: the agent sees the obstacle
+    normalizer = ObsNormalizer.from_demos(trajectories, features)
     selector = make_selector(trajectories, config, train_kwargs)
     venv = make_vec_env(train_kwargs, selector, normalizer, config.n_envs, seed)
     disc = Discriminator(normalizer.dim, 5, config.disc_hidden, config.disc_lr, seed)
-    rew_env = _vec_reward_wrapper()(venv, disc, config.gamma)
+    rew_env = _vec_reward_wrapper()(venv, disc, config.gamma, config.contact_penalty)
     ppo_env = rew_env
     if config.reward_norm:
         with optional_imports("learn", what="GAIL training"):
@@ -1202,6 +1332,9 @@ def train_gail(
         task = bar.add_task("train", total=iterations, completed=state.iteration, status="")
         while state.iteration < iterations:
             set_learning_rate(model, learning_rate(config, state.iteration, iterations))
+            noise = exploration_log_std(config, state.iteration, iterations)
+            if noise is not None:
+                set_exploration(model, noise)
             selector.begin_iteration(rng)
             rollout = collect_rollout(model, rew_env)
             stats = discriminator_step(disc, expert_in, rollout, config, rng, replay)

@@ -1,8 +1,9 @@
-"""The Policy protocol shared by the scripted expert and every learned agent."""
+"""The Policy protocol shared by the scripted expert and every learned agent, and the scene hook of the
+obstacle-aware ones."""
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,3 +31,20 @@ class Policy(Protocol):
     def act(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
         """The action for observation ``obs``."""
         ...
+
+
+def tell_scene(agent: Any, obstacle: str, pose: tuple[Any, float] | None) -> None:
+    """Tell ``agent`` where the obstacle stands, if it asks (an obstacle-aware agent has ``set_scene``).
+
+    The shared-control loop calls this once per trial, before the first ``act``: its observations are version 1
+    (19,), so an agent trained on version 2 observations (with the obstacle) needs the obstacle's pose from the scene.
+    Wrappers (goal dispatch, speed scaling) pass it on. Other agents are left alone.
+
+    Args:
+        agent: any :class:`Policy`.
+        obstacle: ``"none"``, ``"visual"`` or ``"physical"``.
+        pose: (base centre (3,) [m], yaw [rad]) of the obstacle, or None.
+    """
+    hook = getattr(agent, "set_scene", None)
+    if callable(hook):
+        hook(obstacle, pose)

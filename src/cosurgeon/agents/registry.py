@@ -7,12 +7,12 @@ import importlib
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from cosurgeon.agents.policy import Policy
+from cosurgeon.agents.policy import Policy, tell_scene
 from cosurgeon.agents.weights import file_stamp
 from cosurgeon.errors import CosurgeonError
 
@@ -22,8 +22,10 @@ if TYPE_CHECKING:
 __all__ = [
     "PER_TARGET",
     "PRETRAINED_DIR",
+    "SCENE_AWARE",
     "SHIPPED",
     "GoalDispatchPolicy",
+    "SceneDispatchPolicy",
     "goal_dispatch",
     "load_policy",
     "resolve_agent",
@@ -32,14 +34,22 @@ __all__ = [
 
 #: Names of the agents shipped inside the package (``cosurgeon/agents/pretrained/NAME``). The four learners are
 #: trained for the far peg, as in the paper's generalisation test; ``tgail-close`` is tGAIL trained the same way on
-#: demonstrations to the close peg, for the dVRK study's close-peg trials.
-SHIPPED: tuple[str, ...] = ("maxent-irl", "gail", "random-gail", "tgail", "tgail-close")
+#: demonstrations to the close peg, for the dVRK study's close-peg trials. ``tgail-obstacle`` is the obstacle-aware
+#: ablation: tGAIL trained on version 2 observations (with the obstacle's pose) from demonstrations that detour around
+#: a physical obstacle at randomised poses (``docs/learning.md``).
+SHIPPED: tuple[str, ...] = ("maxent-irl", "gail", "random-gail", "tgail", "tgail-close", "tgail-obstacle")
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
 
 #: Shipped names that, in shared control (:func:`shared_control_agent`), stand for one agent per goal peg: the dVRK
 #: study has close-peg and far-peg trials, and each shipped agent was trained for one peg. ``"tgail"`` there is the
 #: :class:`GoalDispatchPolicy` ``"tgail+tgail-close"``; :func:`load_policy` still gives the far-peg agent alone.
 PER_TARGET: dict[str, tuple[str, ...]] = {"tgail": ("tgail", "tgail-close")}
+
+#: Shipped names that, in shared control, stand for an obstacle-aware agent and its fallback: ``(aware, plain,
+#: close)``. On the far peg the aware agent acts when the scene has the physical obstacle and the plain one otherwise
+#: (:class:`SceneDispatchPolicy`); the close peg gets ``close``. So ``"tgail-obstacle"`` in a study differs from
+#: ``"tgail"`` only in the far-peg trials with the physical obstacle.
+SCENE_AWARE: dict[str, tuple[str, str, str]] = {"tgail-obstacle": ("tgail-obstacle", "tgail", "tgail-close")}
 
 
 def _load_gail(path: Path) -> Policy:
@@ -166,6 +176,11 @@ class GoalDispatchPolicy:
         for a in self.agents:
             a.reset()
 
+    def set_scene(self, obstacle: str, pose: tuple[Any, float] | None) -> None:
+        """Pass the scene on to every agent (:func:`~cosurgeon.agents.policy.tell_scene`)."""
+        for a in self.agents:
+            tell_scene(a, obstacle, pose)
+
     def agent_for(self, obs: NDArray[np.floating]) -> int:
         """Index into :attr:`agents` of the agent trained for the goal peg that ``obs`` shows."""
         goal = np.asarray(obs, dtype=float)[self._goal_slice]
@@ -180,6 +195,40 @@ class GoalDispatchPolicy:
     def act(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
         """The action of the agent trained for the observed goal peg."""
         return self.agents[self.agent_for(obs)].act(obs)
+
+
+class SceneDispatchPolicy:
+    """One agent per obstacle kind behind one Policy: :meth:`set_scene` (called by the trial loop through
+    :func:`~cosurgeon.agents.policy.tell_scene`) picks the agent for the scene's obstacle, or ``default``.
+
+    Args:
+        by_obstacle: obstacle kind (``"physical"``, ``"visual"``) -> the agent for scenes with it.
+        default: the agent for every other scene (and before the first :meth:`set_scene`).
+        name: what the agent is called in records.
+    """
+
+    def __init__(self, by_obstacle: dict[str, Policy], default: Policy, name: str) -> None:
+        self.by_obstacle, self.default, self.name = dict(by_obstacle), default, name
+        self.stateless: bool = default.stateless and all(a.stateless for a in self.by_obstacle.values())
+        self.current: Policy = default
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r})"
+
+    def reset(self) -> None:
+        """Reset every agent."""
+        self.default.reset()
+        for a in self.by_obstacle.values():
+            a.reset()
+
+    def set_scene(self, obstacle: str, pose: tuple[Any, float] | None) -> None:
+        """Choose the agent for ``obstacle`` and pass it the scene."""
+        self.current = self.by_obstacle.get(obstacle, self.default)
+        tell_scene(self.current, obstacle, pose)
+
+    def act(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
+        """The chosen agent's action."""
+        return self.current.act(obs)
 
 
 def _trained_target(path: Path) -> str:
@@ -231,6 +280,9 @@ def shared_control_agent(spec: str, config: SharedControlConfig) -> Policy:
     - ``"A+B"`` joins agents trained for different goal pegs: a :class:`GoalDispatchPolicy` named ``"A+B"``.
     - A name of :data:`PER_TARGET` (``"tgail"``) is its per-target pair, exactly as if ``"tgail+tgail-close"`` had
       been given: the returned :class:`GoalDispatchPolicy` is named so, and serves both targets of the dVRK study.
+    - A name of :data:`SCENE_AWARE` (``"tgail-obstacle"``) is a :class:`GoalDispatchPolicy` whose far-peg agent is a
+      :class:`SceneDispatchPolicy` (the obstacle-aware agent at the physical obstacle, the plain one elsewhere),
+      named ``"tgail-obstacle|tgail+tgail-close"``.
     - Anything else goes to :func:`load_policy` (a checkpoint directory or a shipped agent's name).
 
     Module-level, so ``functools.partial(shared_control_agent, spec)`` can be sent to worker processes.
@@ -239,6 +291,14 @@ def shared_control_agent(spec: str, config: SharedControlConfig) -> Policy:
         return goal_dispatch(spec.split("+"))
     if spec in PER_TARGET and not Path(spec).exists():
         return goal_dispatch(PER_TARGET[spec])
+    if spec in SCENE_AWARE and not Path(spec).exists():
+        aware, plain, close = SCENE_AWARE[spec]
+        far = SceneDispatchPolicy({"physical": load_policy(aware)}, load_policy(plain), f"{aware}|{plain}")
+        pairs: list[tuple[Sequence[float], Policy]] = [
+            (_goal_of_target(_trained_target(resolve_agent(plain))), far),
+            (_goal_of_target(_trained_target(resolve_agent(close))), load_policy(close)),
+        ]
+        return GoalDispatchPolicy(pairs, f"{far.name}+{close}")
     if spec == "expert":
         import math
 

@@ -195,7 +195,8 @@ def _run_one(shared: _Shared, item: tuple[SweepVariant, int, str]) -> dict[str, 
         final = float(curve[-1]["success_random"]) if curve else None
     t1 = time.perf_counter()
     name = variant.name
-    res = evaluate_generalization({name: load_policy(out)}, shared.starts, **shared.env_kwargs)[name]
+    env = shared.env_kwargs
+    res = evaluate_generalization({name: load_policy(out)}, shared.starts, env["target"], env["obstacle"])[name]
     t2 = time.perf_counter()
     return {
         "variant": name,
@@ -204,6 +205,7 @@ def _run_one(shared: _Shared, item: tuple[SweepVariant, int, str]) -> dict[str, 
         "config": variant.config_dict(),
         "seed": seed,
         "successes": res["successes"],
+        "clean_successes": res["clean_successes"],
         "n": res["n"],
         "rate": res["rate"],
         "mean_steps": res["mean_steps"],
@@ -260,7 +262,9 @@ def run_sweep(
     out = Path(out).resolve()
     trajs = load_demos(demos_path)
     env_kwargs = demos_env_kwargs(demos_path)
-    starts = generalization_starts(n_starts, start_seed, env_kwargs["target"], env_kwargs["obstacle"])
+    starts = generalization_starts(
+        n_starts, start_seed, env_kwargs["target"], env_kwargs["obstacle"], env_kwargs.get("obstacle_poses", "fixed")
+    )
     t_start = time.perf_counter()
 
     results: dict[tuple[str, int], dict[str, Any]] = {}
@@ -300,7 +304,10 @@ def run_sweep(
                 f"{res['final_success_random']:.2f}"
             )
         trained = f"trained in {res['train_seconds']:.0f} s"
-        say(f"{res['variant']} seed {s}: {res['successes']}/{res['n']} starts ({trained}{during})")
+        clean = ""
+        if res.get("clean_successes", res["successes"]) != res["successes"]:
+            clean = f", {res['clean_successes']} without a failure"
+        say(f"{res['variant']} seed {s}: {res['successes']}/{res['n']} starts{clean} ({trained}{during})")
 
     if todo:
         backend.map(
@@ -323,6 +330,7 @@ def run_sweep(
             "overrides": dict(v.overrides),
             "seeds": list(seeds),
             "successes": succ,
+            "clean_successes": [int(r.get("clean_successes", r["successes"])) for r in runs],
             "n": n_starts,
             **summarise_seeds(succ, n_starts),
             "median_seed": seeds[order[(len(order) - 1) // 2]],

@@ -64,6 +64,13 @@ def demos() -> None:
 @click.option("--seed", type=int, default=0, show_default=True, help="Master seed; episode i uses seed + i.")
 @click.option("--random-starts", is_flag=True, help="Random tool starts instead of one shared start.")
 @click.option(
+    "--obstacle-poses",
+    type=click.Choice(["fixed", "random"]),
+    default="fixed",
+    show_default=True,
+    help="random: draw the physical obstacle's pose each episode (observations then carry it, version 2).",
+)
+@click.option(
     "--action-noise",
     type=click.FloatRange(0.0, 1.0),
     default=0.1,
@@ -72,12 +79,33 @@ def demos() -> None:
 )
 @click.option("--overwrite", is_flag=True, help="Replace an existing dataset at --out.")
 def demos_record(
-    out: Path, n: int, target: str, obstacle: str, seed: int, random_starts: bool, action_noise: float, overwrite: bool
+    out: Path,
+    n: int,
+    target: str,
+    obstacle: str,
+    seed: int,
+    random_starts: bool,
+    obstacle_poses: str,
+    action_noise: float,
+    overwrite: bool,
 ) -> None:
     """Record scripted-expert demonstrations (by default all from the same start, as in the paper)."""
     from cosurgeon.data.demos import record_demos
 
-    rec = record_demos(out, n, target, obstacle, seed, random_starts, action_noise, overwrite, progress=True)
+    if obstacle_poses == "random" and obstacle != "physical":
+        raise click.UsageError("--obstacle-poses random moves the physical obstacle: add --obstacle physical")
+    rec = record_demos(
+        out,
+        n,
+        target,
+        obstacle,
+        seed,
+        random_starts,
+        action_noise,
+        overwrite,
+        progress=True,
+        obstacle_poses=obstacle_poses,
+    )
     steps = [e["steps"] for e in rec["episodes"]]
     click.echo(f"recorded {len(steps)} demonstrations ({sum(steps)} steps, {rec['attempts']} attempts) to {out}")
 

@@ -25,7 +25,7 @@ from typing import Any, Literal, cast, get_args
 import numpy as np
 from numpy.typing import NDArray
 
-from cosurgeon.agents.policy import Policy
+from cosurgeon.agents.policy import Policy, tell_scene
 from cosurgeon.control.controller import SharedControlConfig, SharedController
 from cosurgeon.control.modes import MODES, Mode, as_mode, mode_law
 from cosurgeon.control.planner import PathPlanner, PathUpkeep, RolloutPlanner, ThreadedPlanner
@@ -48,6 +48,7 @@ __all__ = [
     "record_trials_as_demos",
     "run_shared_trial",
     "run_trial",
+    "scene_obstacle_pose",
 ]
 
 #: How a trial ended (:attr:`TrialResult.status`): the one definition; :data:`TRIAL_STATUSES` lists it.
@@ -139,6 +140,29 @@ class TrialResult:
         return self.status == "success"
 
 
+def scene_obstacle_pose(robot: Any) -> tuple[NDArray[np.float64], float] | None:
+    """Where the obstacle of ``robot``'s scene stands: (base centre (3,) [m], yaw [rad]), or None without one.
+
+    The simulated robot knows (its simulator's pose, moved or not); a robot whose scene source publishes
+    ``obstacle_pose`` ``[x, y, yaw]`` (the CRTK robot's ``scene()``) says so; otherwise it is the layout's nominal
+    pose for ``robot.obstacle`` (:func:`~cosurgeon.sim.scene.obstacle_pose`).
+    """
+    from cosurgeon.sim.scene import SceneLayout, obstacle_pose
+
+    env = getattr(robot, "env", None)
+    sim = getattr(env, "sim", None)
+    if sim is not None and hasattr(sim, "obstacle_pose"):
+        pose = sim.obstacle_pose
+        return None if pose is None else (np.array(pose[0], dtype=np.float64), float(pose[1]))
+    scene = getattr(robot, "scene", None)
+    if callable(scene):
+        data = scene()
+        given = data.get("obstacle_pose") if isinstance(data, dict) else None
+        if given is not None and len(given) == 3:
+            return np.array([float(given[0]), float(given[1]), 0.0]), float(given[2])
+    return obstacle_pose(getattr(robot, "layout", None) or SceneLayout(), robot.obstacle)
+
+
 def run_shared_trial(
     robot: Robot,
     controller: SharedController,
@@ -184,6 +208,7 @@ def run_shared_trial(
     operator.reset(seed)
     if agent is not None:
         agent.reset()
+        tell_scene(agent, robot.obstacle, scene_obstacle_pose(robot))
     controller.reset()
     obs = robot.observation()
     upkeep: PathUpkeep | None = None

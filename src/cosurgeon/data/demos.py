@@ -97,6 +97,7 @@ def record_demos(
     action_noise: float = 0.1,
     overwrite: bool = False,
     progress: bool = False,
+    obstacle_poses: str = "fixed",
 ) -> dict[str, Any]:
     """Record ``n`` scripted-expert episodes into a Minari dataset at ``out``.
 
@@ -112,6 +113,9 @@ def record_demos(
             recorded action is the one executed.
         overwrite: replace an existing dataset at ``out``.
         progress: show a progress bar.
+        obstacle_poses: ``"fixed"`` or ``"random"``: with ``random`` (physical obstacle only) every episode draws the
+            obstacle's pose, the observations are version 2 (25,, with the obstacle's pose and kind) and the expert
+            detours around the obstacle where it stands. Each episode's options then hold its ``obstacle_pose``.
 
     Returns:
         The sidecar record written to ``out/demos.json``.
@@ -134,7 +138,10 @@ def record_demos(
 
     from cosurgeon.envs.rollout import rollout
 
-    env = gym.make("cosurgeon/PegTransfer-v0", target=target, obstacle=obstacle)
+    env_kwargs: dict[str, Any] = {"target": target, "obstacle": obstacle}
+    if obstacle_poses != "fixed":
+        env_kwargs.update(obstacle_poses=obstacle_poses, obs_version=2)
+    env = gym.make("cosurgeon/PegTransfer-v0", **env_kwargs)
     policy = _NoisyExpert(ScriptedExpert.for_env(env), action_noise)
     episodes: list[dict[str, Any]] = []
     buffers: list[Any] = []
@@ -151,6 +158,9 @@ def record_demos(
             res = rollout(env, policy, seed=ep_seed, options=options)
             if not res.success:  # keep successful demonstrations only; the count of attempts is recorded
                 continue
+            pose = env.unwrapped.obstacle_option() if obstacle_poses != "fixed" else None  # type: ignore[attr-defined]
+            if pose is not None:  # the drawn pose, so that the episode's start can be replayed with its obstacle
+                options = dict(options or {}, obstacle_pose=pose)
             t = res.steps
             terminations = [False] * t
             terminations[-1] = True
@@ -177,15 +187,16 @@ def record_demos(
         "obstacle": obstacle,
         "random_starts": random_starts,
         "action_noise": action_noise,
+        "obstacle_poses": obstacle_poses,
     }
     description = (
-        f"Scripted-expert peg transfer, target={target}, obstacle={obstacle}, "
+        f"Scripted-expert peg transfer, target={target}, obstacle={obstacle} ({obstacle_poses} pose), "
         f"{'random' if random_starts else 'shared'} starts, action noise {action_noise}"
     )
     return write_demos(
         out,
         buffers,
-        {"target": target, "obstacle": obstacle},
+        env_kwargs,
         "cosurgeon.experts.ScriptedExpert",
         description,
         "demos record",
@@ -293,9 +304,13 @@ def _read_sidecar(path: Path) -> dict[str, Any]:
 
 
 def demos_env_kwargs(path: Path | str) -> dict[str, Any]:
-    """The ``target`` and ``obstacle`` a demonstration set was recorded in (from its sidecar)."""
+    """The env keyword arguments a demonstration set was recorded with (from its sidecar): ``target`` and
+    ``obstacle``, and for randomised obstacle poses ``obstacle_poses`` and ``obs_version``."""
     meta = _read_sidecar(Path(path))["config"]
-    return {"target": meta["target"], "obstacle": meta["obstacle"]}
+    out = {"target": meta["target"], "obstacle": meta["obstacle"]}
+    if meta.get("obstacle_poses", "fixed") != "fixed":
+        out.update(obstacle_poses=meta["obstacle_poses"], obs_version=2)
+    return out
 
 
 def load_demos(path: Path | str) -> list[Trajectory]:
@@ -337,7 +352,7 @@ def load_demos(path: Path | str) -> list[Trajectory]:
 
 
 def stack(trajectories: Sequence[Trajectory]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """All (observation, action) pairs of ``trajectories``: arrays (N, 19) and (N, 5)."""
+    """All (observation, action) pairs of ``trajectories``: arrays (N, 19) (or (N, 25) for version 2) and (N, 5)."""
     obs = np.concatenate([t.observations[:-1] for t in trajectories])
     act = np.concatenate([t.actions for t in trajectories])
     return obs, act

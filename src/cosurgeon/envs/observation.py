@@ -11,7 +11,19 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["OBS_DIM", "OBS_HIGH", "OBS_LAYOUT", "OBS_LOW", "build_observation"]
+__all__ = [
+    "OBSTACLE_DIM",
+    "OBS_DIM",
+    "OBS_DIMS",
+    "OBS_HIGH",
+    "OBS_LAYOUT",
+    "OBS_LAYOUT_V2",
+    "OBS_LOW",
+    "build_observation",
+    "extend_observation",
+    "obs_bounds",
+    "obstacle_descriptor",
+]
 
 #: Slices of the observation vector. Positions are world (task-frame) coordinates [m], angles [rad].
 OBS_LAYOUT: dict[str, slice] = {
@@ -31,6 +43,52 @@ OBS_HIGH = np.full(OBS_DIM, 1.0, dtype=np.float32)
 OBS_LOW[3], OBS_HIGH[3] = -math.pi, math.pi
 OBS_LOW[4], OBS_HIGH[4] = 0.0, 1.5
 OBS_LOW[18], OBS_HIGH[18] = 0.0, 1.0
+
+
+#: Observation version 2 (``PegTransferEnv(obs_version=2)``): version 1's 19 values, then the obstacle. An agent
+#: trained on it knows where the obstacle stands; version 1 agents read the first 19 values and ignore the rest.
+OBS_LAYOUT_V2: dict[str, slice] = {
+    **OBS_LAYOUT,
+    "obstacle_pos": slice(19, 22),  # centre of the obstacle's base on the board [m] (zeros without an obstacle)
+    "obstacle_yaw": slice(22, 23),  # obstacle yaw [rad], wrapped to [-pi/2, pi/2) (the box is symmetric)
+    "obstacle_kind": slice(23, 25),  # (physical, visual) flags: (1, 0), (0, 1), or (0, 0) for none
+}
+OBSTACLE_DIM = 6
+#: Size of each observation version.
+OBS_DIMS: dict[int, int] = {1: OBS_DIM, 2: OBS_DIM + OBSTACLE_DIM}
+
+
+def obs_bounds(version: int) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """(low, high) of the observation space of ``version`` (1 or 2)."""
+    if version == 1:
+        return OBS_LOW.copy(), OBS_HIGH.copy()
+    low = np.concatenate([OBS_LOW, np.full(OBSTACLE_DIM, -1.0, dtype=np.float32)])
+    high = np.concatenate([OBS_HIGH, np.full(OBSTACLE_DIM, 1.0, dtype=np.float32)])
+    low[22], high[22] = -math.pi / 2, math.pi / 2
+    low[23:25], high[23:25] = 0.0, 1.0
+    return low, high
+
+
+def obstacle_descriptor(kind: str, pose: tuple[ArrayLike, float] | None) -> NDArray[np.float32]:
+    """The obstacle part (6,) of a version 2 observation.
+
+    Args:
+        kind: ``"none"``, ``"visual"`` or ``"physical"``.
+        pose: (base centre (3,) [m], yaw [rad]) of the obstacle, or None (then the part is zeros but for the flags).
+    """
+    out = np.zeros(OBSTACLE_DIM, dtype=np.float32)
+    if kind != "none" and pose is not None:
+        centre, yaw = pose
+        out[0:3] = np.asarray(centre, dtype=np.float64)
+        out[3] = (float(yaw) + math.pi / 2) % math.pi - math.pi / 2
+    out[4] = 1.0 if kind == "physical" else 0.0
+    out[5] = 1.0 if kind == "visual" else 0.0
+    return out
+
+
+def extend_observation(obs: NDArray[np.floating], descriptor: NDArray[np.floating]) -> NDArray[np.float32]:
+    """A version 2 observation (25,) from a version 1 observation (19,) and an :func:`obstacle_descriptor`."""
+    return np.concatenate([np.asarray(obs, dtype=np.float32)[:OBS_DIM], np.asarray(descriptor, dtype=np.float32)])
 
 
 def build_observation(

@@ -29,15 +29,26 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from cosurgeon.envs.observation import OBS_DIM, OBS_HIGH, OBS_LAYOUT, OBS_LOW
+from cosurgeon.envs.observation import OBS_DIM, OBS_DIMS, OBS_LAYOUT, obs_bounds, obstacle_descriptor
 from cosurgeon.errors import ConfigError, InvalidActionError, StartStateError
 from cosurgeon.sim.events import FAILURE_KINDS, Event
 from cosurgeon.sim.peg_transfer import PegTransferSim, Workspace
-from cosurgeon.sim.scene import OBSTACLES, SceneLayout
+from cosurgeon.sim.scene import OBSTACLES, SceneLayout, obstacle_pose, sample_obstacle_pose
 
-__all__ = ["OBS_LAYOUT", "STAGES", "START_OPTION_KEYS", "TARGETS", "PegTransferEnv", "task_stage"]
+__all__ = [
+    "OBSTACLE_POSES",
+    "OBS_LAYOUT",
+    "STAGES",
+    "START_OPTION_KEYS",
+    "TARGETS",
+    "PegTransferEnv",
+    "task_stage",
+]
 
 TARGETS: tuple[str, ...] = ("close", "far")
+#: Where the obstacle stands each episode: ``fixed`` (the layout's pose, as in the paper) or ``random`` (the physical
+#: obstacle drawn from :data:`~cosurgeon.sim.scene.OBSTACLE_POSE_RANGE` at every reset).
+OBSTACLE_POSES: tuple[str, ...] = ("fixed", "random")
 STAGES: tuple[str, ...] = ("approach", "grasp", "transfer", "place")
 
 
@@ -49,6 +60,7 @@ START_OPTION_KEYS: tuple[str, ...] = (
     "block_pos",
     "block_yaw",
     "grasped",
+    "obstacle_pose",
 )
 
 
@@ -87,6 +99,9 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         width, height: rendered frame size [px].
         camera: camera for ``rgb_array``: ``"endoscope"`` or ``"overview"``.
         layout: scene geometry; defaults to :class:`~cosurgeon.sim.scene.SceneLayout`.
+        obs_version: 1 (the 19-D observation of :data:`OBS_LAYOUT`) or 2 (25-D, :data:`OBS_LAYOUT_V2`: the same
+            followed by the obstacle's pose and kind).
+        obstacle_poses: ``"fixed"`` or ``"random"`` (:data:`OBSTACLE_POSES`; ``random`` needs the physical obstacle).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}  # noqa: RUF012
@@ -109,11 +124,19 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         height: int = 360,
         camera: str = "endoscope",
         layout: SceneLayout | None = None,
+        obs_version: int = 1,
+        obstacle_poses: str = "fixed",
     ) -> None:
         if target not in TARGETS:
             raise ConfigError(f"unknown target {target!r}; use one of {', '.join(TARGETS)}")
         if obstacle not in OBSTACLES:
             raise ConfigError(f"unknown obstacle {obstacle!r}; use one of {', '.join(OBSTACLES)}")
+        if obs_version not in OBS_DIMS:
+            raise ConfigError(f"unknown obs_version {obs_version!r}; use 1 (19-D) or 2 (25-D, with the obstacle)")
+        if obstacle_poses not in OBSTACLE_POSES:
+            raise ConfigError(f"unknown obstacle_poses {obstacle_poses!r}; use one of {', '.join(OBSTACLE_POSES)}")
+        if obstacle_poses == "random" and obstacle != "physical":
+            raise ConfigError("obstacle_poses='random' moves the physical obstacle; use it with obstacle='physical'")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"unknown render_mode {render_mode!r}; use rgb_array or human")
         if reward_type not in ("sparse", "dense"):
@@ -134,6 +157,8 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             )
         self.target = target
         self.obstacle = obstacle
+        self.obs_version = int(obs_version)
+        self.obstacle_poses = obstacle_poses
         self.render_mode = render_mode
         self.control_dt = float(control_dt)
         self.max_speed = float(max_speed)
@@ -162,7 +187,7 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.metadata = dict(self.metadata, render_fps=round(1.0 / self.control_dt))
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(5,), dtype=np.float32)
-        low, high = OBS_LOW.copy(), OBS_HIGH.copy()
+        low, high = obs_bounds(self.obs_version)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self._obs_low, self._obs_high = low, high
         self._goal_location = f"peg{self.goal_peg}"
@@ -173,6 +198,7 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._viewer: Any = None
         self._steps = 0
         self._phi = 0.0
+        self._moved = False  # the obstacle stands elsewhere than the layout says (an obstacle_pose option)
         self.events: list[Event] = []
 
     # ----------------------------------------------------------------- API
@@ -183,7 +209,8 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
         Without ``options`` the tool tip starts at a random point of the start box (yaw uniform in [-pi/2, pi/2], jaw
         open) and the block sits on the start peg. ``options`` may fix any of :data:`START_OPTION_KEYS`; the rest is
-        drawn as without options.
+        drawn as without options. ``obstacle_pose`` is ``(x, y, yaw)`` [m, m, rad] of the physical obstacle's base;
+        without it the obstacle stands where ``obstacle_poses`` puts it (drawn first, before the tool's start).
 
         Raises:
             StartStateError: an unknown key, a malformed value, or a start state out of reach.
@@ -195,6 +222,7 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise StartStateError(
                 f"unknown start-state option(s) {sorted(unknown)}; allowed: {', '.join(START_OPTION_KEYS)}"
             )
+        self._place_obstacle(opts.get("obstacle_pose"))
         tip = opts.get("tip_pos")
         if tip is None:
             tip = self._sample_tip()
@@ -312,6 +340,36 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return self._info([], False, self._distances())
 
     # ------------------------------------------------------------- helpers
+    def _place_obstacle(self, pose: Any) -> None:
+        """Stand the obstacle at ``pose`` (x, y, yaw), or where ``obstacle_poses`` says for this episode."""
+        if pose is None:
+            if self.obstacle_poses == "random":
+                centre, yaw = sample_obstacle_pose(self.layout, self.np_random)
+                self.sim.set_obstacle_pose(centre, yaw)
+            elif self._moved:  # back to the layout's pose after an episode with the option
+                nominal = obstacle_pose(self.layout, self.obstacle)
+                assert nominal is not None
+                self.sim.set_obstacle_pose(*nominal)
+                self._moved = False
+            return
+        if self.obstacle != "physical":
+            raise StartStateError(f"the obstacle_pose option needs obstacle='physical', not {self.obstacle!r}")
+        try:
+            x, y, yaw = (float(v) for v in pose)
+        except (TypeError, ValueError):
+            raise StartStateError(f"obstacle_pose must be (x, y, yaw) [m, m, rad], got {pose!r}") from None
+        if not all(math.isfinite(v) for v in (x, y, yaw)):
+            raise StartStateError(f"obstacle_pose must be finite, got {(x, y, yaw)}")
+        self.sim.set_obstacle_pose((x, y), yaw)
+        self._moved = True
+
+    def obstacle_option(self) -> list[float] | None:
+        """The current obstacle pose as a reset option ``[x, y, yaw]`` (None without a physical obstacle)."""
+        pose = self.sim.obstacle_pose
+        if pose is None or self.obstacle != "physical":
+            return None
+        return [float(pose[0][0]), float(pose[0][1]), float(pose[1])]
+
     def _sample_tip(self) -> NDArray[np.float64]:
         for _ in range(1000):
             p = self.np_random.uniform(self.start_low, self.start_high)
@@ -331,6 +389,8 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obs[12:15] = sim.grasp_point() - tip
         obs[15:18] = self.goal_pos
         obs[18] = 1.0 if sim.grasped else 0.0
+        if self.obs_version == 2:
+            obs = np.concatenate([obs, obstacle_descriptor(self.obstacle, sim.obstacle_pose)])
         return obs.clip(self._obs_low, self._obs_high, out=obs)
 
     def _distances(self) -> tuple[float, float, float]:

@@ -16,13 +16,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from cosurgeon.envs.observation import OBS_LAYOUT
+from cosurgeon.envs.observation import OBS_DIMS, OBS_LAYOUT
 from cosurgeon.geometry import nearest_equivalent_angle, obstacle_route, yaw_from_quaternion
 from cosurgeon.sim.scene import SceneLayout, obstacle_pose
 
 __all__ = ["ExpertConfig", "ScriptedExpert"]
 
 _S = OBS_LAYOUT
+_V2_DIM = OBS_DIMS[2]
 
 
 @dataclass(frozen=True)
@@ -121,8 +122,14 @@ class ScriptedExpert:
         return d / n if n > 1.0 else d
 
     def act(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
-        """Action (5,) for observation ``obs`` of ``cosurgeon/PegTransfer-v0``."""
+        """Action (5,) for observation ``obs`` of ``cosurgeon/PegTransfer-v0``.
+
+        A version 2 observation (25,) carries the obstacle's pose, and the expert then detours around the obstacle
+        where it actually stands (a moved one too); a version 1 observation leaves it with the pose it was built with.
+        """
         o = np.asarray(obs, dtype=np.float64)
+        if o.shape[0] >= _V2_DIM:  # a version 2 observation says where the obstacle stands: plan around that
+            self._obstacle = (o[19:22].copy(), float(o[22])) if o[23] > 0.5 else None
         cfg, lay = self.cfg, self.layout
         tip, yaw = o[_S["tip_pos"]], float(o[_S["tip_yaw"]][0])
         block, tab = o[_S["block_pos"]], o[_S["tip_pos"]] + o[_S["block_rel"]]

@@ -24,7 +24,7 @@ from cosurgeon.errors import ConfigError, StartStateError, UnreachableError
 from cosurgeon.geometry import inside_rectangle
 from cosurgeon.sim import psm
 from cosurgeon.sim.events import Event
-from cosurgeon.sim.scene import OBSTACLES, SceneLayout, build_mjcf, obstacle_pose, peg_positions
+from cosurgeon.sim.scene import OBSTACLES, ObstaclePose, SceneLayout, build_mjcf, obstacle_pose, peg_positions
 
 __all__ = ["Event", "PegTransferSim", "SimState", "Workspace"]
 
@@ -57,6 +57,8 @@ class SimState:
     q_ref: NDArray[np.float64]
     grasped: bool
     block_location: str
+    obstacle_pose: ObstaclePose | None = None
+    """Where the obstacle stood (None: the scene has none); a snapshot restores it."""
 
 
 class PegTransferSim:
@@ -125,6 +127,10 @@ class PegTransferSim:
         self._state_buf = np.empty(mujoco.mj_stateSize(m, _STATE_SPEC))
         self._lo = np.array(self.workspace.low)
         self._hi = np.array(self.workspace.high)
+        self._obstacle_body = m.body("obstacle").id if obstacle != "none" else -1
+        nominal = obstacle_pose(self.layout, obstacle)
+        #: Where the obstacle stands now (None without one): the layout's pose until :meth:`set_obstacle_pose`.
+        self.obstacle_pose: ObstaclePose | None = None if nominal is None else (nominal[0].copy(), nominal[1])
         self._reset_internal()
 
     # ------------------------------------------------------------------ state
@@ -156,6 +162,7 @@ class PegTransferSim:
             q_ref=np.array(self.q_ref),
             grasped=self.grasped,
             block_location=self.block_location,
+            obstacle_pose=None if self.obstacle_pose is None else (self.obstacle_pose[0].copy(), self.obstacle_pose[1]),
         )
 
     def set_state(self, state: SimState) -> None:
@@ -169,10 +176,36 @@ class PegTransferSim:
         self.q_ref = [float(v) for v in state.q_ref]
         self.grasped = state.grasped
         self.block_location = state.block_location
+        if state.obstacle_pose is not None and self.obstacle_pose is not None:
+            self._place_obstacle(state.obstacle_pose)
         # mj_forward refreshes the derived quantities (positions, sensors) but also overwrites the solver warm start;
         # setting the state again restores it, so that the continuation is bit-identical.
         mujoco.mj_forward(self.model, self.data)
         mujoco.mj_setState(self.model, self.data, state.physics, _STATE_SPEC)
+
+    def set_obstacle_pose(self, centre: ArrayLike, yaw: float) -> None:
+        """Move the obstacle to base centre ``centre`` (3,) or (2,) on the board [m] with yaw ``yaw`` [rad].
+
+        Call it before :meth:`reset`, which checks the start state against the obstacle where it now stands.
+
+        Raises:
+            ConfigError: the scene has no obstacle, or the pose is not finite.
+        """
+        if self.obstacle_pose is None:
+            raise ConfigError("this scene has no obstacle to move; build it with obstacle='physical' or 'visual'")
+        c = np.asarray(centre, dtype=np.float64).ravel()
+        if c.shape not in ((2,), (3,)) or not np.all(np.isfinite(c)) or not math.isfinite(float(yaw)):
+            raise ConfigError(f"an obstacle pose is a finite (x, y[, z]) [m] and yaw [rad], got {c.tolist()}, {yaw}")
+        full = np.array([c[0], c[1], c[2] if c.shape == (3,) else 0.0])
+        self._place_obstacle((full, float(yaw)))
+        mujoco.mj_forward(self.model, self.data)
+
+    def _place_obstacle(self, pose: ObstaclePose) -> None:
+        centre, yaw = pose
+        self.obstacle_pose = (np.asarray(centre, dtype=np.float64).copy(), float(yaw))
+        b = self._obstacle_body
+        self.model.body_pos[b] = centre
+        self.model.body_quat[b] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
 
     # ------------------------------------------------------------ read-outs
     def tip_position(self) -> NDArray[np.float64]:
@@ -551,7 +584,7 @@ class PegTransferSim:
     # ------------------------------------------------------------ sampling
     def obstacle_blocks(self, p: ArrayLike, margin: float) -> bool:
         """Whether point ``p`` (3,) [m] lies within ``margin`` [m] of the obstacle (physical or visual)."""
-        pose = obstacle_pose(self.layout, self.obstacle)
+        pose = self.obstacle_pose
         if pose is None:
             return False
         centre, yaw = pose

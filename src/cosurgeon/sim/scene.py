@@ -23,11 +23,15 @@ from cosurgeon.errors import ConfigError
 from cosurgeon.sim import psm
 
 __all__ = [
+    "OBSTACLE_POSE_RANGE",
     "Obstacle",
+    "ObstaclePose",
     "SceneLayout",
     "build_mjcf",
     "obstacle_pose",
     "peg_positions",
+    "sample_obstacle_pose",
+    "shifted_obstacle_pose",
 ]
 
 Obstacle = Literal["none", "visual", "physical"]
@@ -145,6 +149,38 @@ def obstacle_pose(layout: SceneLayout, obstacle: str) -> tuple[NDArray[np.float6
         centre = np.array([peg[0] + 0.03 * toward[0], peg[1] + 0.03 * toward[1], 0.0])
         return centre, math.atan2(toward[1], toward[0])
     raise ConfigError(f"unknown obstacle {obstacle!r}; use one of {', '.join(OBSTACLES)}")
+
+
+#: Where an obstacle stands: (base centre on the board (3,) [m], yaw about the world z axis [rad]).
+ObstaclePose = tuple[NDArray[np.float64], float]
+
+#: Half ranges of the randomised physical obstacle (``PegTransferEnv(obstacle_poses="random")``), in the obstacle's
+#: own frame at its nominal pose: (shift along the start-to-far-peg path [m], shift across it [m], yaw change [rad]).
+#: At the extremes the obstacle still crosses the straight path and keeps at least 3 mm from a block on the start or
+#: the far peg (the far block's edge is 21 mm from the nominal centre; the obstacle reaches 17.5 mm).
+OBSTACLE_POSE_RANGE: tuple[float, float, float] = (0.008, 0.02, 0.4)
+
+
+def shifted_obstacle_pose(layout: SceneLayout, along: float, across: float, dyaw: float) -> ObstaclePose:
+    """The physical obstacle's nominal pose (:func:`obstacle_pose`) moved in its own frame.
+
+    Args:
+        layout: the scene.
+        along: shift along the start-to-far-peg path [m]. across: shift across it [m]. dyaw: added yaw [rad].
+    """
+    nominal = obstacle_pose(layout, "physical")
+    assert nominal is not None
+    centre, yaw = nominal
+    c, s = math.cos(yaw), math.sin(yaw)
+    moved = centre + np.array([c * along - s * across, s * along + c * across, 0.0])
+    return moved, float(yaw + dyaw)
+
+
+def sample_obstacle_pose(layout: SceneLayout, rng: np.random.Generator) -> ObstaclePose:
+    """A physical-obstacle pose drawn uniformly from :data:`OBSTACLE_POSE_RANGE` around the nominal one."""
+    a, b, w = OBSTACLE_POSE_RANGE
+    along, across, dyaw = rng.uniform((-a, -b, -w), (a, b, w))
+    return shifted_obstacle_pose(layout, float(along), float(across), float(dyaw))
 
 
 def _quat_from_matrix(r: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -79,6 +79,7 @@ class Variant:
             speed cap; the cap and the operator's commands stay as they are, so FC is unchanged.
         modes: the modes the change can act on; only their test blocks are simulated again, the others are the
             calibrated variant's very trials (same people, same seeds, same model). None: every mode.
+        agent: another agent spec for the agent modes (``shared_control_agent``); None: the study's.
     """
 
     name: str
@@ -88,6 +89,7 @@ class Variant:
     d_scale: float = 1.0
     speed_scale: float = 1.0
     modes: tuple[str, ...] | None = None
+    agent: str | None = None
 
 
 VARIANTS: tuple[Variant, ...] = (
@@ -110,6 +112,14 @@ VARIANTS: tuple[Variant, ...] = (
         "agent-fast",
         "the agent moves at 1.4 times its own speed, within the robot's cap",
         speed_scale=1.4,
+        modes=("sup", "seg-s", "seg-a"),
+    ),
+    # The obstacle-aware ablation (issue 12, docs/learning.md): tGAIL that knows where the obstacle stands acts in the
+    # far-peg trials with the physical obstacle; every other trial keeps the study's tGAIL. For the dVRK protocol.
+    Variant(
+        "obstacle-aware",
+        "the obstacle-aware tGAIL at the physical obstacle (tgail-obstacle), the shipped tGAIL elsewhere",
+        agent="tgail-obstacle",
         modes=("sup", "seg-s", "seg-a"),
     ),
 )
@@ -141,6 +151,12 @@ class SpeedScaledAgent:
     def reset(self) -> None:
         """Reset the inner agent."""
         self.inner.reset()
+
+    def set_scene(self, obstacle: str, pose: Any) -> None:
+        """Pass the scene on to the inner agent (:func:`~cosurgeon.agents.policy.tell_scene`)."""
+        from cosurgeon.agents.policy import tell_scene
+
+        tell_scene(self.inner, obstacle, pose)
 
     def act(self, obs: Any) -> Any:
         """The inner agent's action with its translation scaled (and fitted into [-1, 1] along its direction)."""
@@ -301,8 +317,9 @@ def predict(
                 factory = dataclasses.replace(factory, pedal_modes=v.pedal_modes)
             cfg = dataclasses.replace(base, d_min=base.d_min * v.d_scale, d_max=base.d_max * v.d_scale)
             db = out / f"predict-{protocol}-{v.name}.db"
-            run_study(db, proto, participants, seed, functools.partial(speed_scaled_agent, agent, v.speed_scale), cfg,
-                      agent_name=agent, progress=progress, surgeons=factory, agent_alone=False,
+            spec = v.agent or agent
+            run_study(db, proto, participants, seed, functools.partial(speed_scaled_agent, spec, v.speed_scale), cfg,
+                      agent_name=spec, progress=progress, surgeons=factory, agent_alone=False,
                       backend=backend, modes=v.modes)  # fmt: skip
         with StudyDB.open(db, create=False) as sdb:
             rows = list(sdb.trials())
