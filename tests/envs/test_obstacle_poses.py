@@ -55,8 +55,9 @@ def test_version_2_observations_carry_the_obstacle_and_pass_gymnasiums_checker()
     assert pose is not None
     np.testing.assert_allclose(obs[OBS_LAYOUT_V2["obstacle_pos"]], pose[0], atol=1e-7)
     assert obs[OBS_LAYOUT_V2["obstacle_kind"]].tolist() == [1.0, 0.0]
-    plain = PegTransferEnv(target="far", obstacle="physical")
-    np.testing.assert_array_equal(plain.reset(seed=3)[0], PegTransferEnv(target="far", obstacle="physical").reset(seed=3)[0])
+    v1 = PegTransferEnv(target="far", obstacle="physical").reset(seed=3)[0]
+    v2 = PegTransferEnv(target="far", obstacle="physical", obs_version=2).reset(seed=3)[0]
+    np.testing.assert_array_equal(v2[:19], v1)  # the first 19 values are version 1's, the same episode
     assert PegTransferEnv(obstacle="none", obs_version=2).reset(seed=0)[0][19:].tolist() == [0.0] * 6
     assert PegTransferEnv(obstacle="visual", obs_version=2).reset(seed=0)[0][23:25].tolist() == [0.0, 1.0]
 
