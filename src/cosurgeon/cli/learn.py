@@ -303,13 +303,31 @@ def evaluate_generalization_cmd(
     click.echo(f"wrote {', '.join(record['figures'])} and {out / 'generalization.json'}")
 
 
+#: The dVRK study's four conditions (``cosurgeon.control.deployed.DEPLOYED_VARIANTS``; here without importing it).
+_DEPLOYED_CONDITIONS: tuple[tuple[str, str], ...] = (
+    ("close", "none"),
+    ("close", "visual"),
+    ("far", "none"),
+    ("far", "physical"),
+)
+
+
 @evaluate.command("deployed")
 @click.option("--agents", required=True, help="Comma-separated shipped names, checkpoint paths, or 'expert'.")
 @click.option("--n-starts", type=click.IntRange(min=1), default=50, show_default=True, help="Starts per condition.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the start set.")
 @click.option("--time-limit", type=click.FloatRange(min=1.0), default=60.0, show_default=True, help="[s]")
+@click.option(
+    "--condition",
+    "conditions",
+    type=click.Choice([f"{t}-{o}" for t, o in _DEPLOYED_CONDITIONS]),
+    multiple=True,
+    help="Only this condition (repeatable); default all four.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
-def evaluate_deployed_cmd(agents: str, n_starts: int, seed: int, time_limit: float, as_json: bool) -> None:
+def evaluate_deployed_cmd(
+    agents: str, n_starts: int, seed: int, time_limit: float, conditions: tuple[str, ...], as_json: bool
+) -> None:
     """Each agent alone in the 50 Hz shared-control loop (SUP, idle operator), in the dVRK study's four conditions."""
     import functools
 
@@ -322,12 +340,20 @@ def evaluate_deployed_cmd(agents: str, n_starts: int, seed: int, time_limit: flo
     if not names:
         raise CosurgeonError("--agents is empty; pass e.g. --agents tgail,gail or a checkpoint path")
     cfg = SharedControlConfig(time_limit=time_limit)
+    chosen = [c for c in _DEPLOYED_CONDITIONS if not conditions or f"{c[0]}-{c[1]}" in conditions]
     results = {
-        n: evaluate_deployed(functools.partial(shared_control_agent, n), n_starts, cfg, seed=seed) for n in names
+        n: evaluate_deployed(functools.partial(shared_control_agent, n), n_starts, cfg, chosen, seed=seed)
+        for n in names
     }
     record = run_record(
         "evaluate deployed",
-        {"agents": names, "n_starts": n_starts, "time_limit": time_limit, "shared_control": config_dict(cfg)},
+        {
+            "agents": names,
+            "n_starts": n_starts,
+            "time_limit": time_limit,
+            "conditions": [f"{t}-{o}" for t, o in chosen],
+            "shared_control": config_dict(cfg),
+        },
         seed,
         metrics=results,
     )
