@@ -10,20 +10,25 @@ DEST="src/cosurgeon/agents/pretrained"
 mkdir -p "$W"
 [ -f "$W/demos/demos.json" ] || $C demos record --n 10 --out "$W/demos" --seed 0
 [ -f "$W/demos-close/demos.json" ] || $C demos record --n 10 --target close --out "$W/demos-close" --seed 0
+[ -f "$W/demos-obstacle/demos.json" ] || \
+  $C demos record --n 10 --obstacle physical --obstacle-poses random --out "$W/demos-obstacle" --seed 0
 $C train maxent-irl --demos "$W/demos" --out "$W/maxent-irl" --seed 0
 # The three GAIL variants share the 2 cores; each is well under its 20-minute budget even so.
 for a in gail random-gail tgail; do
   $C train "$a" --demos "$W/demos" --out "$W/$a" --seed 0 --resume > "$W/$a.log" 2>&1 &
 done
 wait
-# tGAIL for the close peg, which the dVRK study's close-peg trials use.
-$C train tgail --demos "$W/demos-close" --out "$W/tgail-close" --seed 0 --resume > "$W/tgail-close.log" 2>&1
+# tGAIL for the close peg, which the dVRK study's close-peg trials use, and the obstacle-aware tGAIL (the ablation of
+# docs/learning.md: version 2 observations, demonstrations around a physical obstacle at random poses), side by side.
+$C train tgail --demos "$W/demos-close" --out "$W/tgail-close" --seed 0 --resume > "$W/tgail-close.log" 2>&1 &
+$C train tgail --demos "$W/demos-obstacle" --out "$W/tgail-obstacle" --seed 0 --resume > "$W/tgail-obstacle.log" 2>&1 &
+wait
 # Only plain weights and JSON are shipped (actor.npz, policy.npz, *.json): SB3's zips are pickles and stay in the run
 # directory for --resume. A run trained before `cosurgeon train` wrote actor.npz is converted first (our own run).
-for a in gail random-gail tgail tgail-close; do
+for a in gail random-gail tgail tgail-close tgail-obstacle; do
   [ -f "$W/$a/actor.json" ] || .venv/bin/python -m cosurgeon.agents.export "$W/$a"
 done
-for a in maxent-irl gail random-gail tgail tgail-close; do
+for a in maxent-irl gail random-gail tgail tgail-close tgail-obstacle; do
   mkdir -p "$DEST/$a"
   rm -f "$DEST/$a/policy.zip"
   for f in checkpoint.json normalizer.json actor.json actor.npz policy.npz; do
@@ -45,7 +50,8 @@ for d in sorted(Path(sys.argv[1]).iterdir()):
         "",
         "```bash",
         "cosurgeon demos record --n 10 --out DEMOS --seed 0"
-        + (" --target close" if d.name.endswith("-close") else ""),
+        + (" --target close" if d.name.endswith("-close") else "")
+        + (" --obstacle physical --obstacle-poses random" if d.name.endswith("-obstacle") else ""),
         "cosurgeon " + " ".join(
             {"--demos": "DEMOS", "--out": "OUT"}.get(prev, a) for prev, a in zip(["", *m["argv"]], m["argv"])
         ),

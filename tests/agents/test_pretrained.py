@@ -18,14 +18,17 @@ def test_shipped_agent_loads_and_records_its_training(name: str) -> None:
     from cosurgeon.sim.scene import SceneLayout, peg_positions
 
     meta = json.loads((PRETRAINED_DIR / name / "checkpoint.json").read_text())
-    assert meta["algo"] == name.removesuffix("-close") and meta["seed"] == 0
+    assert meta["algo"] == name.removesuffix("-close").removesuffix("-obstacle") and meta["seed"] == 0
     target = "close" if name.endswith("-close") else "far"
+    aware = name.endswith("-obstacle")
     if meta["algo"] == "maxent-irl":
         # Its checkpoint records no env; the release pose it learned from the demonstrations is over the far peg.
         assert "env" not in meta
         layout = SceneLayout()
         release = np.asarray(meta["key_poses"]["release_tip"])
         assert np.linalg.norm(release[:2] - peg_positions(layout)[layout.far_peg][:2]) < 0.01
+    elif aware:
+        assert meta["env"] == {"target": "far", "obstacle": "physical", "obstacle_poses": "random", "obs_version": 2}
     else:
         assert meta["env"] == {"target": target, "obstacle": "none"}
     assert {"numpy", "mujoco"} <= set(meta["versions"])
@@ -33,9 +36,10 @@ def test_shipped_agent_loads_and_records_its_training(name: str) -> None:
 
     policy = load_policy(name)
     assert isinstance(policy, Policy) and load_policy(name) is not policy  # a new object per call
-    env = PegTransferEnv(target=target)
+    env = PegTransferEnv(**(meta["env"] if aware else {"target": target}))
     obs, _ = env.reset(seed=3)
     env.close()
+    assert getattr(policy, "obs_version", 1) == (2 if aware else 1)
     policy.reset()
     first = policy.act(obs)
     assert first.shape == (5,) and first.dtype == np.float32
@@ -43,6 +47,16 @@ def test_shipped_agent_loads_and_records_its_training(name: str) -> None:
     assert np.any(first[:3] != 0.0)  # it moves the tool from a fresh start
     policy.reset()
     np.testing.assert_array_equal(policy.act(obs), first)  # deterministic from the same start
+
+
+def test_shipped_obstacle_aware_tgail_passes_an_obstacle_pose_it_never_saw() -> None:
+    """Starts and obstacle poses from a seed used neither in training nor in selection; counted as the paper counts a
+    success, without a failure on the way. The obstacle-unaware tGAIL is run from the same starts."""
+    starts = generalization_starts(20, 2024, "far", "physical", "random")
+    agents = {"aware": load_policy("tgail-obstacle"), "unaware": load_policy("tgail")}
+    res = evaluate_generalization(agents, starts, "far", "physical")
+    assert res["aware"]["clean_successes"] >= 6, res["aware"]["clean_successes"]
+    assert res["aware"]["clean_successes"] > res["unaware"]["clean_successes"], res
 
 
 def test_shipped_tgail_succeeds_on_a_seeded_evaluation() -> None:

@@ -63,7 +63,7 @@ def test_loading_to_act_imports_neither_torch_nor_sb3() -> None:
         "import sys\n"
         "from cosurgeon.agents import SHIPPED, load_policy\n"
         "from cosurgeon.envs.peg_transfer import PegTransferEnv\n"
-        "obs = PegTransferEnv().reset(seed=0)[0]\n"
+        "obs = PegTransferEnv(obstacle='physical', obs_version=2).reset(seed=0)[0]\n"
         "for name in SHIPPED:\n"
         "    p = load_policy(name)\n"
         "    p.reset()\n"

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from cosurgeon.errors import StartStateError, optional_imports
+from cosurgeon.errors import ConfigError, StartStateError, optional_imports
 
 if TYPE_CHECKING:
     from cosurgeon.backend import Backend
@@ -100,16 +100,16 @@ def evaluate_generalization(
 
     Returns:
         name -> ``{"successes": k, "n": n, "rate": k / n, "success": [bool per start], "clean": [bool per start]
-        (a success without a failure event), "clean_successes": ..., "mean_steps": ...}``. Starts that carry an
-        ``obstacle_pose`` run on version 2 observations (the obstacle-aware agents read them; the others ignore it).
+        (a success without a failure event), "clean_successes": ..., "mean_steps": ...}``. The episodes run on
+        version 2 observations: obstacle-aware agents read the obstacle's part, the others ignore it.
     """
     from rich.progress import Progress
 
     from cosurgeon.envs.peg_transfer import PegTransferEnv
     from cosurgeon.envs.rollout import rollout
 
-    moved = any("obstacle_pose" in s for s in starts)
-    env = PegTransferEnv(target=target, obstacle=obstacle, obs_version=2 if moved else 1)
+    # Version 2 observations: an obstacle-aware agent reads the obstacle's part, every other agent the first 19 values.
+    env = PegTransferEnv(target=target, obstacle=obstacle, obs_version=2)
     out: dict[str, dict[str, Any]] = {}
     with Progress(disable=not progress, transient=True) as bar:
         for name, policy in agents.items():
@@ -239,17 +239,26 @@ def write_generalization(
     workers: int,
     progress: bool,
     backend: Backend | None = None,
+    obstacle_poses: str | None = None,
 ) -> dict[str, Any]:
     """Run the generalisation test; write its figure and ``generalization.json`` into ``out``; return the run record.
 
     ``demos_path`` (optional) sets the target and obstacle and draws the demonstrations' paths in the figure.
-    ``backend`` (optional, left open) runs the work; otherwise ``workers`` local processes do.
+    ``backend`` (optional, left open) runs the work; otherwise ``workers`` local processes do. ``obstacle_poses``
+    (``fixed`` or ``random``) overrides the demonstrations' rule for the physical obstacle.
+
+    Raises:
+        ConfigError: ``obstacle_poses="random"`` without a physical obstacle.
     """
     from cosurgeon.data.demos import demos_env_kwargs, load_demos
     from cosurgeon.provenance import run_record, write_json
     from cosurgeon.sim.scene import SceneLayout, peg_positions
 
     env_kwargs = demos_env_kwargs(demos_path) if demos_path else {"target": "far", "obstacle": "none"}
+    if obstacle_poses is not None:
+        if obstacle_poses == "random" and env_kwargs["obstacle"] != "physical":
+            raise ConfigError("--obstacle-poses random needs demonstrations at the physical obstacle (--demos)")
+        env_kwargs["obstacle_poses"] = obstacle_poses
     starts, results = run_generalization(
         names, n_starts, seed, workers=workers, progress=progress, backend=backend, **env_kwargs
     )

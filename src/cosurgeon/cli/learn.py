@@ -272,6 +272,13 @@ def evaluate() -> None:
     show_default=True,
     help="Directory for the figure and the JSON.",
 )
+@click.option(
+    "--obstacle-poses",
+    type=click.Choice(["fixed", "random"]),
+    default=None,
+    help="With demonstrations at a physical obstacle: 'fixed' (the layout's pose) or 'random' (a pose per start, "
+    "from a stream no training run uses) [default: the demonstrations'].",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 @backend_options("Chunks of starts run at the same time")
 def evaluate_generalization_cmd(
@@ -280,6 +287,7 @@ def evaluate_generalization_cmd(
     seed: int,
     demos_path: Path | None,
     out: Path,
+    obstacle_poses: str | None,
     as_json: bool,
     backend: str,
     workers: int | None,
@@ -293,13 +301,15 @@ def evaluate_generalization_cmd(
 
     with backend_from_options(backend, workers, address) as be:
         record = write_generalization(
-            names, n_starts, seed, demos_path, out, be.workers, progress=not as_json, backend=be
-        )
+            names, n_starts, seed, demos_path, out, be.workers, progress=not as_json, backend=be,
+            obstacle_poses=obstacle_poses,
+        )  # fmt: skip
     if as_json:
         emit_json(record)
         return
     for n, r in record["agents"].items():
-        click.echo(f"{n:24s} {r['successes']:5d}/{r['n']} successful starts")
+        clean = f", {r['clean_successes']} without a failure" if r["clean_successes"] != r["successes"] else ""
+        click.echo(f"{n:24s} {r['successes']:5d}/{r['n']} successful starts{clean}")
     click.echo(f"wrote {', '.join(record['figures'])} and {out / 'generalization.json'}")
 
 
