@@ -105,6 +105,24 @@ def test_generalization_figure_marks_each_start(figures: list[Any]) -> None:
     np.testing.assert_allclose(ax.lines[0].get_xydata(), demo[:, :2] * 1000.0)  # the demonstration's path
 
 
+def test_generalization_figure_sets_placed_with_a_failure_apart_and_draws_the_obstacle(figures: list[Any]) -> None:
+    starts = [{"tip_pos": [0.01 * i, 0.0, 0.05], "tip_yaw": 0.0} for i in range(3)]
+    results = {"a": {"success": [True, True, False], "clean": [True, False, False], "successes": 2, "n": 3}}
+    layout = SceneLayout()
+    pose = (np.array([0.0, 0.0, 0.0]), 0.0)
+    plot_generalization(
+        results, starts, [], peg_positions(layout), layout.far_peg, layout.start_peg, Path("o"), obstacle=pose
+    )
+    (ax,) = figures[0].axes
+    assert ax.get_title() == "a\n1/3 successes, 2 placed"
+    by_label = {c.get_label(): c.get_offsets() for c in ax.collections}
+    np.testing.assert_allclose(by_label["success"][:, 0], [0.0])
+    np.testing.assert_allclose(by_label["placed, failure"][:, 0], [10.0])
+    np.testing.assert_allclose(by_label["not placed"][:, 0], [20.0])
+    box = next(line for line in ax.lines if line.get_label() == "obstacle").get_xydata()
+    np.testing.assert_allclose([box[:, 0].max(), box[:, 1].max()], [4.0, 15.0])  # half extents [mm]
+
+
 def test_training_curve_star_marks_the_kept_policy(figures: list[Any]) -> None:
     curve = [{"timesteps": t, "success_random": s} for t, s in ((100, 0.2), (200, 0.6), (300, 0.4), (400, 0.6))]
     plot_training_curves({"gail": curve, "empty": []}, Path("c"))

@@ -252,7 +252,7 @@ def write_generalization(
     """
     from cosurgeon.data.demos import demos_env_kwargs, load_demos
     from cosurgeon.provenance import run_record, write_json
-    from cosurgeon.sim.scene import SceneLayout, peg_positions
+    from cosurgeon.sim.scene import SceneLayout, obstacle_pose, peg_positions
 
     env_kwargs = demos_env_kwargs(demos_path) if demos_path else {"target": "far", "obstacle": "none"}
     if obstacle_poses is not None:
@@ -265,9 +265,13 @@ def write_generalization(
     paths = [t.observations[:, :3] for t in load_demos(demos_path)] if demos_path else []
     layout = SceneLayout()
     goal = layout.far_peg if env_kwargs["target"] == "far" else layout.close_peg
+    pose = obstacle_pose(layout, env_kwargs["obstacle"]) if env_kwargs["obstacle"] == "physical" else None
+    moved = env_kwargs.get("obstacle_poses", "fixed") == "random"
     figs = plot_generalization(
-        results, starts, paths, peg_positions(layout), goal, layout.start_peg, out / "generalization"
-    )
+        results, starts, paths, peg_positions(layout), goal, layout.start_peg, out / "generalization",
+        obstacle=pose, obstacle_half=layout.obstacle_half,
+        obstacle_label="obstacle (nominal pose; each start moves it)" if moved else "obstacle",
+    )  # fmt: skip
     record = run_record(
         "evaluate generalization",
         {"agents": names, "n_starts": n_starts, **env_kwargs},
@@ -278,7 +282,12 @@ def write_generalization(
     )
     write_json(
         out / "generalization.json",
-        {**record, "starts": starts, "success": {n: r["success"] for n, r in results.items()}},
+        {
+            **record,
+            "starts": starts,
+            "success": {n: r["success"] for n, r in results.items()},
+            "clean": {n: r["clean"] for n, r in results.items()},
+        },
     )
     return record
 
@@ -314,19 +323,32 @@ def plot_generalization(
     goal_peg: int,
     start_peg: int,
     out: Path,
+    obstacle: tuple[Any, float] | None = None,
+    obstacle_half: tuple[float, float] = (0.004, 0.015),
+    obstacle_label: str = "obstacle",
 ) -> list[Path]:
     """Fig. 4 style: one panel per agent, start points coloured by success, the demonstrations as lines.
+
+    Where the results hold ``clean`` flags, a start placed with a failure on the way is drawn apart from a success
+    (the paper's: a transfer without failures). ``obstacle`` ((centre (3,) [m], yaw [rad])) draws the obstacle's
+    footprint of half extents ``obstacle_half`` [m], labelled ``obstacle_label``.
 
     Writes ``out`` with the suffixes ``.png`` and ``.svg``; returns the written paths.
     """
     plt = _pyplot()
     names = list(results)
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.9), squeeze=False, sharey=True)
     xy = np.array([s["tip_pos"][:2] for s in starts]) * 1000.0
     for ax, name in zip(axes[0], names, strict=True):
-        ok = np.asarray(results[name]["success"], dtype=bool)
-        ax.scatter(xy[~ok, 0], xy[~ok, 1], s=9, c="#d62728", alpha=0.55, linewidths=0, label="failure")
-        ax.scatter(xy[ok, 0], xy[ok, 1], s=9, c="#1f77b4", alpha=0.8, linewidths=0, label="success")
+        r = results[name]
+        ok = np.asarray(r["success"], dtype=bool)
+        clean = np.asarray(r.get("clean", r["success"]), dtype=bool)
+        dirty = ok & ~clean  # placed, but with a failure on the way (a collision with the obstacle)
+        fail = "not placed" if dirty.any() else "failure"
+        ax.scatter(xy[~ok, 0], xy[~ok, 1], s=9, c="#d62728", alpha=0.55, linewidths=0, label=fail)
+        if dirty.any():
+            ax.scatter(xy[dirty, 0], xy[dirty, 1], s=9, c="#e6ab02", alpha=0.8, linewidths=0, label="placed, failure")
+        ax.scatter(xy[clean, 0], xy[clean, 1], s=9, c="#1f77b4", alpha=0.8, linewidths=0, label="success")
         for path in demo_paths:
             ax.plot(path[:, 0] * 1000.0, path[:, 1] * 1000.0, color="#ff7f0e", lw=1.0, alpha=0.9)
         ax.scatter(
@@ -340,8 +362,17 @@ def plot_generalization(
         )
         ax.scatter(*(pegs[start_peg, :2] * 1000.0), marker="s", s=40, c="k", label="start peg")
         ax.scatter(*(pegs[goal_peg, :2] * 1000.0), marker="*", s=90, c="#2ca02c", label="goal peg")
-        r = results[name]
-        ax.set_title(f"{name}: {r['successes']}/{r['n']} successful starts", fontsize=10)
+        if obstacle is not None:
+            (cx, cy, _), yaw = obstacle
+            ht, hw = obstacle_half
+            corners = np.array([[ht, hw], [-ht, hw], [-ht, -hw], [ht, -hw], [ht, hw]])
+            rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+            box = (corners @ rot.T + (cx, cy)) * 1000.0
+            ax.plot(box[:, 0], box[:, 1], color="0.2", lw=1.2, ls="--", label=obstacle_label)
+        if dirty.any():
+            ax.set_title(f"{name}\n{int(clean.sum())}/{r['n']} successes, {r['successes']} placed", fontsize=9)
+        else:
+            ax.set_title(f"{name}: {r['successes']}/{r['n']} successful starts", fontsize=10 if len(name) < 28 else 8)
         ax.set_xlabel("x [mm]")
         ax.set_aspect("equal")
         ax.grid(alpha=0.25)

@@ -202,6 +202,11 @@ class GAILConfig:
     discounted return, with SB3's ``VecNormalize(norm_obs=False, norm_reward=True)``, so that the small differences
     of a near-0.5 ``D`` are not drowned by the constant part. Its statistics live in memory: a resumed run restarts
     them."""
+    reward_form: str = "gail"
+    """Late-collapse remedy: the generator's reward. ``gail`` (the default): ``-log(1 - D)``, which is positive on
+    every step, so with ``D`` near 0.5 a step is worth about as much as the absorbing state's bonus and finishing earns
+    nothing over holding on. ``logit``: ``log D - log(1 - D)`` (as in Kostrikov et al.'s DAC), zero where ``D = 0.5``,
+    so only a step or an absorbing state that looks like the expert's is rewarded."""
     log_std_final: float | None = None
     """Late-collapse remedy (off by default): anneal the generator's exploration noise. The Gaussian policy's log
     standard deviation is then not learned but set each iteration, linearly from ``log_std_init`` to this value, so
@@ -229,6 +234,8 @@ class GAILConfig:
             raise ConfigError(f"features must be 'task' or 'raw', not {self.features!r}")
         if self.disc_grad_penalty < 0 or self.bc_reg_steps < 0 or self.disc_replay < 0 or self.contact_penalty < 0:
             raise ConfigError("disc_grad_penalty, bc_reg_steps, disc_replay and contact_penalty must be >= 0")
+        if self.reward_form not in REWARD_FORMS:
+            raise ConfigError(f"reward_form must be one of {', '.join(REWARD_FORMS)}, not {self.reward_form!r}")
         if self.tgail_obstacle_poses < 1:
             raise ConfigError("tgail_obstacle_poses must be at least 1")
         if self.target_kl is not None and not self.target_kl > 0:
@@ -554,13 +561,22 @@ def _mlp(torch: Any, sizes: Sequence[int]) -> Any:
     return torch.nn.Sequential(*layers)
 
 
+#: The generator's reward from the discriminator (:attr:`GAILConfig.reward_form`).
+REWARD_FORMS: tuple[str, ...] = ("gail", "logit")
+
+
 class Discriminator:
     """``D(s, a)``: an MLP on (normalised observation, action, absorbing flag) giving the expert logit."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], lr: float, seed: int) -> None:
+    def __init__(
+        self, obs_dim: int, act_dim: int, hidden: Sequence[int], lr: float, seed: int, reward_form: str = "gail"
+    ) -> None:
+        if reward_form not in REWARD_FORMS:
+            raise ConfigError(f"reward_form must be one of {', '.join(REWARD_FORMS)}, not {reward_form!r}")
         torch = _torch()
         torch.manual_seed(seed)
         self.torch = torch
+        self.reward_form = reward_form
         self.net = _mlp(torch, [obs_dim + act_dim + 1, *hidden, 1])
         self.opt = torch.optim.Adam(self.net.parameters(), lr=lr)
         self.obs_dim, self.act_dim = obs_dim, act_dim
@@ -578,9 +594,12 @@ class Discriminator:
         return self.torch.as_tensor(x)
 
     def reward(self, x: Any) -> NDArray[np.float64]:
-        """``-log(1 - D) = softplus(logit)`` for an input batch."""
+        """The generator's reward for an input batch: ``-log(1 - D) = softplus(logit)`` (``reward_form="gail"``) or
+        ``log D - log(1 - D) = logit`` (``"logit"``)."""
         with self.torch.no_grad():
-            r: NDArray[np.float64] = self.torch.nn.functional.softplus(self.net(x)).squeeze(-1).double().numpy()
+            logit = self.net(x)
+            out = self.torch.nn.functional.softplus(logit) if self.reward_form == "gail" else logit
+            r: NDArray[np.float64] = out.squeeze(-1).double().numpy()
         return r
 
 
@@ -640,7 +659,8 @@ def _vec_reward_wrapper() -> type:
         from stable_baselines3.common.vec_env import VecEnvWrapper
 
     class DiscriminatorReward(VecEnvWrapper):
-        """Replaces the env reward with ``-log(1 - D(s, a))`` plus the absorbing-state bonus on termination."""
+        """Replaces the env reward with the discriminator's (``-log(1 - D(s, a))`` by default, see
+        :attr:`GAILConfig.reward_form`) plus the absorbing-state bonus on termination."""
 
         def __init__(self, venv: Any, disc: Discriminator, gamma: float, contact_penalty: float = 0.0) -> None:
             super().__init__(venv)
@@ -1286,7 +1306,7 @@ def train_gail(
     normalizer = ObsNormalizer.from_demos(trajectories, features)
     selector = make_selector(trajectories, config, train_kwargs)
     venv = make_vec_env(train_kwargs, selector, normalizer, config.n_envs, seed)
-    disc = Discriminator(normalizer.dim, 5, config.disc_hidden, config.disc_lr, seed)
+    disc = Discriminator(normalizer.dim, 5, config.disc_hidden, config.disc_lr, seed, config.reward_form)
     rew_env = _vec_reward_wrapper()(venv, disc, config.gamma, config.contact_penalty)
     ppo_env = rew_env
     if config.reward_norm:

@@ -87,7 +87,7 @@ def _plot_median_seeds(
     """Fig. 4 per learner: one panel per variant, its median seed's outcome from every start (as stored in its
     ``result.json``; nothing is run again), written to ``out/generalization_median.png`` / ``.svg``."""
     from cosurgeon.agents.evaluation import plot_generalization
-    from cosurgeon.sim.scene import SceneLayout, peg_positions
+    from cosurgeon.sim.scene import SceneLayout, obstacle_pose, peg_positions
 
     panels = {
         f"{name} (median seed {row['median_seed']})": results[(name, row["median_seed"])] for name, row in table.items()
@@ -97,9 +97,13 @@ def _plot_median_seeds(
     layout = SceneLayout()
     goal = layout.far_peg if env_kwargs.get("target", "far") == "far" else layout.close_peg
     paths = [t.observations[:, :3] for t in trajs]
+    physical = env_kwargs.get("obstacle") == "physical"
+    moved = env_kwargs.get("obstacle_poses", "fixed") == "random"
     return plot_generalization(
-        panels, starts, paths, peg_positions(layout), goal, layout.start_peg, out / "generalization_median"
-    )
+        panels, starts, paths, peg_positions(layout), goal, layout.start_peg, out / "generalization_median",
+        obstacle=obstacle_pose(layout, "physical") if physical else None, obstacle_half=layout.obstacle_half,
+        obstacle_label="obstacle (nominal pose; each start moves it)" if moved else "obstacle",
+    )  # fmt: skip
 
 
 def variant_grid(overrides: Sequence[str], one_at_a_time: bool = False) -> list[tuple[tuple[str, str], ...]]:
@@ -210,6 +214,7 @@ def _run_one(shared: _Shared, item: tuple[SweepVariant, int, str]) -> dict[str, 
         "rate": res["rate"],
         "mean_steps": res["mean_steps"],
         "success": res["success"],
+        "clean": res["clean"],
         "best_success_random": best,
         "final_success_random": final,
         "curve": curve,
