@@ -377,7 +377,7 @@ def plot_generalization(
         ax.set_aspect("equal")
         ax.grid(alpha=0.25)
     axes[0][0].set_ylabel("y [mm]")
-    axes[0][-1].legend(fontsize=7, loc="upper right", framealpha=0.9)
+    axes[0][-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), framealpha=0.9)
     return _save(plt, fig, out)
 
 
