@@ -150,6 +150,7 @@ def test_demos_train_and_generalization_pipeline(tmp_path: Path) -> None:
     )
     assert data["agents"]["expert"] == {
         "successes": 3,
+        "clean_successes": 3,
         "n": 3,
         "rate": 1.0,
         "mean_steps": pytest.approx(data["agents"]["expert"]["mean_steps"]),
