@@ -188,10 +188,11 @@ class GAILConfig:
     """Weight of the zero-centred gradient penalty on the discriminator at points between expert and generator
     inputs (Gulrajani et al. 2017; Thanh-Tung et al. 2019). It keeps ``D`` smooth, so its reward keeps pointing
     towards the expert instead of saturating; 0 disables it."""
-    bc_reg_steps: int = 4
+    bc_reg_steps: int = 64
     """Behaviour-cloning minibatch steps on the demonstrations after every PPO update (0 disables): a BC term that
     keeps the generator near the demonstrated actions on the demonstrated states (Jena et al. 2020). The same for all
-    variants."""
+    variants. 64 fixes the late-training collapse that 4 (the default until 2026-12-17, with which the shipped agents
+    were trained) left: the policy's mean stopped releasing the block on the goal peg (docs/learning.md)."""
     disc_replay: int = 0
     """Late-collapse remedy (off by default): the discriminator's generator batch also holds the generator pairs of
     the last ``disc_replay`` iterations (a FIFO replay of older generator samples, as in Shrivastava et al. 2017), so
