@@ -13,15 +13,18 @@ mkdir -p "$W"
 [ -f "$W/demos-obstacle/demos.json" ] || \
   $C demos record --n 10 --obstacle physical --obstacle-poses random --out "$W/demos-obstacle" --seed 0
 $C train maxent-irl --demos "$W/demos" --out "$W/maxent-irl" --seed 0
+# The shipped agents were trained with 4 BC steps per PPO update, the default before 2026-12-17 (now 64, which fixes
+# the late collapse; docs/learning.md); B keeps their setting so that this script reproduces their procedure.
+B="--set bc_reg_steps=4"
 # The three GAIL variants share the 2 cores; each is well under its 20-minute budget even so.
 for a in gail random-gail tgail; do
-  $C train "$a" --demos "$W/demos" --out "$W/$a" --seed 0 --resume > "$W/$a.log" 2>&1 &
+  $C train "$a" --demos "$W/demos" --out "$W/$a" --seed 0 $B --resume > "$W/$a.log" 2>&1 &
 done
 wait
 # tGAIL for the close peg, which the dVRK study's close-peg trials use, and the obstacle-aware tGAIL (the ablation of
 # docs/learning.md: version 2 observations, demonstrations around a physical obstacle at random poses), side by side.
-$C train tgail --demos "$W/demos-close" --out "$W/tgail-close" --seed 0 --resume > "$W/tgail-close.log" 2>&1 &
-$C train tgail --demos "$W/demos-obstacle" --out "$W/tgail-obstacle" --seed 0 --resume > "$W/tgail-obstacle.log" 2>&1 &
+$C train tgail --demos "$W/demos-close" --out "$W/tgail-close" --seed 0 $B --resume > "$W/tgail-close.log" 2>&1 &
+$C train tgail --demos "$W/demos-obstacle" --out "$W/tgail-obstacle" --seed 0 $B --resume > "$W/tgail-obstacle.log" 2>&1 &
 wait
 # Only plain weights and JSON are shipped (actor.npz, policy.npz, *.json): SB3's zips are pickles and stay in the run
 # directory for --resume. A run trained before `cosurgeon train` wrote actor.npz is converted first (our own run).
