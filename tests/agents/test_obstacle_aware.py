@@ -102,6 +102,30 @@ def test_the_trial_loop_tells_the_agent_where_the_simulated_obstacle_stands() ->
     assert scene_obstacle_pose(SimRobot(target="far")) is None
 
 
+def test_a_scene_message_s_obstacle_pose_is_read_and_a_malformed_one_is_a_one_line_error() -> None:
+    from cosurgeon.control.shared import scene_obstacle_pose
+    from cosurgeon.errors import ConfigError
+
+    class Crtk:  # what the CRTK robot offers: the obstacle kind and its latest scene message
+        obstacle = "physical"
+
+        def __init__(self, data: dict) -> None:
+            self.data = data
+
+        def scene(self) -> dict:
+            return self.data
+
+    centre, yaw = scene_obstacle_pose(Crtk({"obstacle_pose": [0.002, -0.01, 0.3]}))  # type: ignore[misc]
+    np.testing.assert_allclose(centre, [0.002, -0.01, 0.0])
+    assert yaw == pytest.approx(0.3)
+    nominal = scene_obstacle_pose(Crtk({}))  # no pose in the scene: the layout's
+    assert nominal is not None and np.allclose(nominal[0][:2], 0.0, atol=1e-12)
+    for bad in ([0.0, math.nan, 0.0], ["a", 0, 0], [0.0, 0.0]):
+        with pytest.raises(ConfigError, match="not 3 finite numbers") as exc:
+            scene_obstacle_pose(Crtk({"obstacle_pose": bad}))
+        assert "\n" not in str(exc.value)
+
+
 def test_tgail_candidates_span_obstacle_poses_and_keep_the_demonstrations_own(obstacle_demos: Path) -> None:
     trajs = load_demos(obstacle_demos)
     env_kwargs = demos_env_kwargs(obstacle_demos)

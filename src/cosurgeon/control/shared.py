@@ -149,17 +149,23 @@ def scene_obstacle_pose(robot: Any) -> tuple[NDArray[np.float64], float] | None:
     """
     from cosurgeon.sim.scene import SceneLayout, obstacle_pose
 
-    env = getattr(robot, "env", None)
-    sim = getattr(env, "sim", None)
-    if sim is not None and hasattr(sim, "obstacle_pose"):
-        pose = sim.obstacle_pose
-        return None if pose is None else (np.array(pose[0], dtype=np.float64), float(pose[1]))
+    own = getattr(robot, "obstacle_pose", None)
+    if callable(own):  # the simulated robot (SimRobot.obstacle_pose)
+        pose: tuple[NDArray[np.float64], float] | None = own()
+        return pose
     scene = getattr(robot, "scene", None)
-    if callable(scene):
-        data = scene()
-        given = data.get("obstacle_pose") if isinstance(data, dict) else None
-        if given is not None and len(given) == 3:
-            return np.array([float(given[0]), float(given[1]), 0.0]), float(given[2])
+    given = scene().get("obstacle_pose") if callable(scene) else None
+    if given is not None:
+        try:
+            x, y, yaw = (float(v) for v in given)
+        except (TypeError, ValueError):
+            x = y = yaw = math.nan
+        if not all(math.isfinite(v) for v in (x, y, yaw)):
+            raise ConfigError(
+                f"the scene message's obstacle_pose {given!r} is not 3 finite numbers [x, y, yaw] (m, m, rad); "
+                "fix the scene source, or leave the key out to use the layout's pose"
+            )
+        return np.array([x, y, 0.0]), yaw
     return obstacle_pose(getattr(robot, "layout", None) or SceneLayout(), robot.obstacle)
 
 

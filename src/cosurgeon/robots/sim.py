@@ -124,6 +124,11 @@ class SimRobot:
         self.terminated = bool(terminated)
         return self._status(info, tuple(info["events"]))
 
+    def obstacle_pose(self) -> tuple[NDArray[np.float64], float] | None:
+        """Where the simulator's obstacle stands now: (base centre (3,) [m], yaw [rad]), or None without one."""
+        pose = self.env.sim.obstacle_pose
+        return None if pose is None else (np.array(pose[0], dtype=np.float64), float(pose[1]))
+
     def snapshot(self) -> Any:
         """The exact simulator state (``PegTransferSim.get_state()``)."""
         return self.env.sim.get_state()
