@@ -205,9 +205,9 @@ class GAILConfig:
     them."""
     reward_form: str = "gail"
     """Late-collapse remedy: the generator's reward. ``gail`` (the default): ``-log(1 - D)``, which is positive on
-    every step, so with ``D`` near 0.5 a step is worth about as much as the absorbing state's bonus and finishing earns
-    nothing over holding on. ``logit``: ``log D - log(1 - D)`` (as in Kostrikov et al.'s DAC), zero where ``D = 0.5``,
-    so only a step or an absorbing state that looks like the expert's is rewarded."""
+    every step (the hypothesis this tests: holding on then pays about as well as finishing). ``logit``:
+    ``log D - log(1 - D)`` (as in Kostrikov et al.'s DAC), zero where ``D = 0.5``. Measured over three tGAIL seeds it
+    changed nothing (docs/learning.md)."""
     log_std_final: float | None = None
     """Late-collapse remedy (off by default): anneal the generator's exploration noise. The Gaussian policy's log
     standard deviation is then not learned but set each iteration, linearly from ``log_std_init`` to this value, so
