@@ -12,9 +12,12 @@ import math
 import numpy as np
 
 import cosurgeon  # noqa: F401  (registers the environment)
-from cosurgeon.control.shared import MODES, SharedControlConfig, run_trial
+from cosurgeon.control.controller import SharedControlConfig
+from cosurgeon.control.modes import MODES
 from cosurgeon.experts.scripted import ScriptedExpert
 from cosurgeon.operators.simulated import SimulatedSurgeon
+from cosurgeon.study import metrics
+from cosurgeon.trial.loop import run_trial
 
 
 def main() -> None:
@@ -37,7 +40,8 @@ def main() -> None:
                 k = np.asarray(r.log.k_alpha)
                 print(
                     f"{target:5s} {obstacle:8s} {mode:5s} seed {seed}: {r.status:7s} {r.completion_time:6.1f} s  "
-                    f"input {r.human_input:.3f} m  clutch {r.clutch_count:2d}  k_mean {k.mean():.2f}  "
+                    f"input {metrics.human_input(r):.3f} m  clutch {metrics.clutch_count(r):2d}  "
+                    f"k_mean {k.mean():.2f}  "
                     f"failures {sorted(set(r.failures))}",
                     flush=True,
                 )

@@ -110,7 +110,7 @@ TRIALS = [("sup", "far", "physical", 0), ("seg-s", "close", "none", 1), ("seg-a"
 
 def section_trials(tmp: Path) -> dict[str, str]:
     run_trial = _first(
-        "cosurgeon.trial:run_trial", "cosurgeon.trial.loop:run_trial", "cosurgeon.control.shared:run_trial"
+        "cosurgeon.trial:run_trial", "cosurgeon.trial.loop:run_trial", "cosurgeon.trial.loop:run_trial"
     )
     config_cls = _first("cosurgeon.control.controller:SharedControlConfig")
     metrics = _first("cosurgeon.study.metrics:trial_metrics")
@@ -124,8 +124,8 @@ def section_trials(tmp: Path) -> dict[str, str]:
             op = make_operator("population", seed)
             pol = None if mode == "fc" else shared_control_agent(agent, cfg)
             r = run_trial(op, pol, mode, target, obstacle, seed=seed, config=cfg)
-            m = metrics(r, cfg.control_dt)
-            m = m.as_json() if hasattr(m, "as_json") else m
+            m = metrics(r) if hasattr(r, "dt") else metrics(r, cfg.control_dt)
+            m = m.as_json()
             log = r.log.arrays()
             log["obs"] = np.asarray(r.log.obs)
             log["action"] = np.asarray(r.log.action)

@@ -243,7 +243,7 @@ def _study(
     db: Path, protocol: str, participants: int, agent_spec: str, cfg: ReproduceConfig, say: Callable[[str], None]
 ) -> dict[str, Any]:
     from cosurgeon.agents.registry import shared_control_agent
-    from cosurgeon.control.shared import SharedControlConfig
+    from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.study.protocol import get_protocol
     from cosurgeon.study.runner import run_study
 

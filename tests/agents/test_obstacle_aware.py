@@ -91,8 +91,8 @@ def test_the_scene_reaches_agents_inside_dispatchers() -> None:
 
 
 def test_the_trial_loop_tells_the_agent_where_the_simulated_obstacle_stands() -> None:
-    from cosurgeon.control.shared import scene_obstacle_pose
     from cosurgeon.robots.sim import SimRobot
+    from cosurgeon.trial.loop import scene_obstacle_pose
 
     robot = SimRobot(target="far", obstacle="physical")
     robot.env.sim.set_obstacle_pose((0.004, 0.01), 0.1)
@@ -103,8 +103,8 @@ def test_the_trial_loop_tells_the_agent_where_the_simulated_obstacle_stands() ->
 
 
 def test_a_scene_message_s_obstacle_pose_is_read_and_a_malformed_one_is_a_one_line_error() -> None:
-    from cosurgeon.control.shared import scene_obstacle_pose
     from cosurgeon.errors import ConfigError
+    from cosurgeon.trial.loop import scene_obstacle_pose
 
     class Crtk:  # what the CRTK robot offers: the obstacle kind and its latest scene message
         obstacle = "physical"
@@ -216,7 +216,7 @@ def test_the_aware_study_agent_acts_at_the_physical_obstacle_and_the_plain_one_e
     by the trial loop) and the shipped tGAIL elsewhere; the close peg keeps tgail-close."""
     from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.control.controller import SharedControlConfig
-    from cosurgeon.control.deployed import agent_alone_trial
+    from cosurgeon.trial.deployed import agent_alone_trial
 
     cfg = SharedControlConfig(time_limit=2.0)
     agent = shared_control_agent("tgail-obstacle", cfg)

@@ -68,8 +68,9 @@ def test_shipped_tgail_succeeds_on_a_seeded_evaluation() -> None:
 
 def test_shared_control_tgail_serves_both_targets() -> None:
     from cosurgeon.agents.registry import GoalDispatchPolicy, shared_control_agent
-    from cosurgeon.control.shared import SharedControlConfig, run_trial
+    from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.operators.simulated import SimulatedSurgeon
+    from cosurgeon.trial.loop import run_trial
 
     cfg = SharedControlConfig(time_limit=60.0)
     agent = shared_control_agent("tgail", cfg)

@@ -21,7 +21,7 @@ from cosurgeon.agents.registry import (
     resolve_agent,
     shared_control_agent,
 )
-from cosurgeon.control.shared import SharedControlConfig
+from cosurgeon.control.controller import SharedControlConfig
 from cosurgeon.envs.observation import OBS_LAYOUT
 from cosurgeon.errors import CosurgeonError
 from cosurgeon.experts import ScriptedExpert

@@ -13,12 +13,12 @@ from cosurgeon.bench.backend import bench_backend
 from cosurgeon.bench.control import STAGES, bench_control
 from cosurgeon.bench.env import bench_env
 from cosurgeon.bench.ros import bench_ros_loopback
-from cosurgeon.control.shared import TRIAL_STATUSES
 from cosurgeon.envs.peg_transfer import PegTransferEnv
 from cosurgeon.envs.rollout import rollout
 from cosurgeon.errors import ConfigError
 from cosurgeon.experts import ScriptedExpert
 from cosurgeon.operators.simulated import SimulatedSurgeon
+from cosurgeon.trial.log import TRIAL_STATUSES
 
 
 def test_bench_env_replays_the_expert_and_reports_consistent_ratios() -> None:

@@ -3,6 +3,7 @@ arbiter seam, the wrist and jaw rules, and the safety bound."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -15,21 +16,28 @@ from hypothesis import strategies as st
 from cosurgeon.control.controller import SharedControlConfig, SharedController
 from cosurgeon.control.modes import mode_law
 from cosurgeon.control.safety import SafetyLimits, bound_command
+from cosurgeon.envs.observation import task_view
 from cosurgeon.errors import ConfigError
 from cosurgeon.operators.base import HumanCommand
 from cosurgeon.robots.base import TipPose
+from cosurgeon.task import TaskView
 
 CFG = SharedControlConfig(tremor_filter="none")
 STEP = CFG.max_speed * CFG.control_dt  # 1 mm per tick at full agent speed
 
 
-def obs(tip=(0.0, 0.0, 0.05), tab=(0.05, 0.0, 0.01), goal=(-0.05, 0.0, 0.02), grasped=False) -> np.ndarray:
+def obs(tip=(0.0, 0.0, 0.05), tab=(0.05, 0.0, 0.01), goal=(-0.05, 0.0, 0.02), grasped=False) -> TaskView:
     o = np.zeros(19, dtype=np.float32)
     o[0:3] = tip
     o[12:15] = np.asarray(tab) - np.asarray(tip)
     o[15:18] = goal
     o[18] = 1.0 if grasped else 0.0
-    return o
+    return task_view(o)
+
+
+def at(view: TaskView, tick: int, dt: float = CFG.control_dt) -> TaskView:
+    """``view`` at the start of tick ``tick`` of the trial's clock."""
+    return dataclasses.replace(view, time=tick * dt)
 
 
 FAR = obs()  # 50 mm from the tab: approaching
@@ -44,7 +52,9 @@ def test_the_controller_needs_no_simulator() -> None:
         "from cosurgeon.control.controller import SharedController\n"
         "from cosurgeon.control.safety import bound_command\n"
         "from cosurgeon.operators.base import HumanCommand\n"
-        "c = SharedController('sup'); c.step(HumanCommand(), np.zeros(5), np.zeros(19, dtype=np.float32), 0.0)\n"
+        "from cosurgeon.task import TaskView\n"
+        "v = TaskView((0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), False)\n"
+        "c = SharedController('sup'); c.step(HumanCommand(), np.zeros(5), v, 0.0)\n"
         "print('mujoco' in sys.modules)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -63,7 +73,7 @@ def test_the_controller_needs_no_simulator() -> None:
         ("fc", FAR, "human"),
     ],
 )
-def test_table_one(mode: str, o: np.ndarray, law: str) -> None:
+def test_table_one(mode: str, o: TaskView, law: str) -> None:
     c = SharedController(mode, CFG)
     cmd, rec = c.step(HAND, RIGHT, o, D=0.0)
     assert rec.law == law == mode_law(mode, o is NEAR, False)
@@ -122,13 +132,13 @@ def test_a_dropout_holds_and_aborts_after_the_limit() -> None:
     bad = HumanCommand(dpos=np.array([math.nan, 0, 0]))
     aborts = []
     for i in range(6):
-        cmd, rec = c.step(bad if i < 5 else HumanCommand(valid=False), RIGHT, FAR, D=0.0)
+        cmd, rec = c.step(bad if i < 5 else HumanCommand(valid=False), RIGHT, at(FAR, i), D=0.0)
         assert cmd.hold and not cmd.dx.any()
         aborts.append(rec.abort)
     assert aborts[:5] == [None] * 5 and aborts[5] == "device dropout"
     c.reset()
-    c.step(HumanCommand(valid=False), RIGHT, FAR, D=0.0)
-    _, rec = c.step(HAND, RIGHT, FAR, D=0.0)
+    c.step(HumanCommand(valid=False), RIGHT, at(FAR, 0), D=0.0)
+    _, rec = c.step(HAND, RIGHT, at(FAR, 1), D=0.0)
     assert [e["kind"] for e in rec.events] == ["device_restored"]
 
 

@@ -8,10 +8,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cosurgeon.control.deviation import DeviationConfig, distance_to_polyline
-from cosurgeon.control.planner import PathUpkeep, RolloutPlanner
 from cosurgeon.envs.peg_transfer import PegTransferEnv
 from cosurgeon.errors import ConfigError
 from cosurgeon.experts import ScriptedExpert
+from cosurgeon.trial.planner import PathUpkeep, RolloutPlanner
 
 pts = st.lists(st.tuples(*[st.floats(-1, 1)] * 3), min_size=1, max_size=6).map(np.array)
 
@@ -98,7 +98,7 @@ def test_path_from_an_observation_alone_matches_the_snapshot_path() -> None:
 
 
 def test_threaded_planner_serves_the_last_finished_path() -> None:
-    from cosurgeon.control.planner import ThreadedPlanner
+    from cosurgeon.trial.planner import ThreadedPlanner
 
     kwargs = {"target": "far", "obstacle": "none", "control_dt": 0.1}
     env = PegTransferEnv(**kwargs)
@@ -128,7 +128,7 @@ def test_a_path_that_comes_back_to_its_start_is_not_finished_at_its_start() -> N
     where it began; measured as a distance to the end point, the tool at the start would count as at the end, and the
     path be re-planned at every tick (71 of 80 re-plans of one simulation-study SUP trial, before this rule)."""
     from cosurgeon.control.deviation import Polyline
-    from cosurgeon.control.planner import _at_end
+    from cosurgeon.trial.planner import _at_end
 
     loop = Polyline(np.array([[0.0, 0, 0], [0.05, 0, 0], [0.05, 0.05, 0], [0, 0.05, 0], [0.0, 0.001, 0]]))
     margin = 0.002

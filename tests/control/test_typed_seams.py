@@ -10,10 +10,11 @@ import pytest
 from cosurgeon.agents import Policy
 from cosurgeon.control.controller import SharedControlConfig, SharedController
 from cosurgeon.control.modes import MODES, Mode, as_mode
-from cosurgeon.control.planner import RolloutPlanner
-from cosurgeon.control.shared import TRIAL_STATUSES, TrialResult, TrialStatus, run_trial
 from cosurgeon.errors import ConfigError
 from cosurgeon.operators.base import IdleOperator
+from cosurgeon.trial.log import TRIAL_STATUSES, TrialResult, TrialStatus
+from cosurgeon.trial.loop import run_trial
+from cosurgeon.trial.planner import RolloutPlanner
 
 KW = {"target": "far", "obstacle": "none", "control_dt": 0.02, "max_speed": 0.05}
 

@@ -2,7 +2,7 @@
 
 The loops here are small stand-ins for the control layer: each tick the command is read, the hand displacement is
 scaled by the motion scale unless the clutch is pressed, and turned into the env's velocity action. They test the
-operator, not the runner (one test at the end runs it through ``cosurgeon.control.shared.run_trial`` as well).
+operator, not the runner (one test at the end runs it through ``cosurgeon.trial.loop.run_trial`` as well).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from cosurgeon.experts.scripted import ScriptedExpert
 from cosurgeon.operators.base import HumanCommand, OperatorContext
 from cosurgeon.operators.population import SurgeonPopulation
 from cosurgeon.operators.simulated import SimulatedSurgeon, SurgeonParams, SurgeonStats
+from cosurgeon.study import metrics
 
 SCALE = 0.2  # dVRK default motion scale
 DT = 0.04  # [s] control period of the closed-loop tests (25 Hz)
@@ -433,15 +434,16 @@ def test_params_are_validated() -> None:
 
 
 def test_runs_through_the_shared_control_runner() -> None:
-    from cosurgeon.control.shared import SharedControlConfig, run_trial
+    from cosurgeon.control.controller import SharedControlConfig
+    from cosurgeon.trial.loop import run_trial
 
     cfg = SharedControlConfig(time_limit=90.0)
     env = PegTransferEnv(target="far", obstacle="physical", control_dt=cfg.control_dt)
     fc = run_trial(SimulatedSurgeon(), None, "fc", "far", "physical", seed=1, config=cfg)
     sup = run_trial(SimulatedSurgeon(), ScriptedExpert.for_env(env), "sup", "far", "physical", seed=1, config=cfg)
     assert fc.placed and sup.placed
-    assert fc.clutch_count >= 1
-    assert sup.completion_time < fc.completion_time and sup.human_input < 0.2 * fc.human_input
+    assert metrics.clutch_count(fc) >= 1
+    assert sup.completion_time < fc.completion_time and metrics.human_input(sup) < 0.2 * metrics.human_input(fc)
 
 
 def test_seg_a_surgeon_plans_from_where_the_agent_left_the_tool() -> None:
@@ -451,9 +453,9 @@ def test_seg_a_surgeon_plans_from_where_the_agent_left_the_tool() -> None:
     trial 6 of the dVRK predictions (SEG-A, close peg, shipped tGAIL agents)."""
     from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.control.controller import SharedControlConfig
-    from cosurgeon.control.shared import run_trial
     from cosurgeon.study.calibration import load_calibration
     from cosurgeon.study.runner import SurgeonSource, trial_seed
+    from cosurgeon.trial.loop import run_trial
 
     source = SurgeonSource(load_calibration("dvrk").factory())
     person = source.participants(0, 4)[1]
@@ -472,9 +474,9 @@ def test_after_two_missed_grasps_the_surgeon_backs_off_and_grasps_again() -> Non
     trial timed out at 300 s. Backing off to above the tab after two misses, it places the block."""
     from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.control.controller import SharedControlConfig
-    from cosurgeon.control.shared import run_trial
     from cosurgeon.study.calibration import load_calibration
     from cosurgeon.study.runner import SurgeonSource, trial_seed
+    from cosurgeon.trial.loop import run_trial
 
     source = SurgeonSource(load_calibration("dvrk").factory())
     person = source.participants(0, 4)[0]

@@ -16,8 +16,9 @@ from typing import Any
 
 import pytest
 
-from cosurgeon.control.shared import SharedControlConfig, run_trial
+from cosurgeon.control.controller import SharedControlConfig
 from cosurgeon.operators.simulated import SimulatedSurgeon
+from cosurgeon.trial.loop import run_trial
 from tests.robots.conftest import REPO, Server, needs_ros
 
 pytestmark = [needs_ros, pytest.mark.ros]

@@ -78,7 +78,7 @@ def test_the_targets_hold_fc_numbers_only() -> None:
 
 
 def test_simulating_runs_fc_trials_only(monkeypatch: pytest.MonkeyPatch) -> None:
-    import cosurgeon.control.shared as shared
+    import cosurgeon.trial.loop as shared
 
     seen: list[tuple[str, Any]] = []
     real = shared.run_trial

@@ -13,7 +13,6 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from cosurgeon.control.shared import TrialLog, TrialResult
 from cosurgeon.errors import ConfigError
 from cosurgeon.study.metrics import (
     FAILURE_KINDS,
@@ -33,11 +32,14 @@ from cosurgeon.study.metrics import (
 )
 from cosurgeon.study.stats import bootstrap_mean_ci
 from cosurgeon.study.storage import TRIAL_COLUMNS
+from cosurgeon.trial.log import TrialLog, TrialResult
 
 
-def make_result(**kw: Any) -> TrialResult:
-    """A TrialResult with a short log; fields the controller may add later are filled with None."""
+def make_result(completion_time: float = 12.5, dt: float = 0.5, **kw: Any) -> TrialResult:
+    """A TrialResult whose log runs ``completion_time`` [s] in ticks of ``dt`` [s]; fields the loop may add later are
+    filled with None."""
     log = TrialLog()
+    log.time = [i * dt for i in range(round(completion_time / dt))] if dt > 0 else []
     log.k_alpha = [0.0, 0.5, 1.0, 1.0]
     log.hand_path = [0.01, 0.02, 0.0, 0.03]
     log.human_contribution = [0.0, 0.015, 0.02, 0.02]
@@ -47,14 +49,9 @@ def make_result(**kw: Any) -> TrialResult:
         obstacle="physical",
         seed=0,
         status="success",
-        completion_time=12.5,
+        dt=dt,
         failures=[],
         events=[],
-        human_input=0.2,
-        human_input_rate=0.016,
-        clutch_time=1.0,
-        clutch_count=2,
-        path_length=0.3,
         path_generations=1,
         log=log,
     )
@@ -95,10 +92,10 @@ def test_trial_metrics_row_fills_the_schema() -> None:
         failures=["workspace", "drop", "drop"],
         events=[{"kind": "obstacle_contact", "time": 1.0}, {"kind": "authority", "time": 2.0}],
     )
-    m = trial_metrics(r, dt=0.02)
+    m = trial_metrics(r)
     assert m.placed and not m.success and m.failures == ("drop", "workspace") and m.obstacle_contacts == 1
     assert m.authority_switches == 1 and m.k_alpha_mean == pytest.approx(0.625)
-    assert sum(m.k_alpha_time.values()) == pytest.approx(4 * 0.02)
+    assert sum(m.k_alpha_time.values()) == pytest.approx(4 * r.dt)
     row = m.row()
     slot = {"participant", "trial_index", "block", "phase", "mode", "target", "obstacle", "seed", "log_path"}
     slot |= {"agent_alone_placed", "agent_alone_success"}  # stored by the runner beside the metrics
@@ -107,10 +104,10 @@ def test_trial_metrics_row_fills_the_schema() -> None:
     out = m.as_json()
     assert out["completion_time_s"] == 12.5 and out["hand_path_m"] == pytest.approx(0.06) and not out["censored"]
     json.dumps(out)  # JSON-ready
-    t = trial_metrics(make_result(status="timeout", completion_time=300.0), 0.02).as_json()
+    t = trial_metrics(make_result(status="timeout", completion_time=300.0)).as_json()
     assert t["completion_time_s"] is None and t["trial_time_s"] == 300.0 and t["censored"]
     with pytest.raises(ConfigError, match="control tick"):
-        trial_metrics(r, dt=0.0)
+        trial_metrics(make_result(dt=0.0))
 
 
 # ---------------------------------------------------------------------------------------------- success rates

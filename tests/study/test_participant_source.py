@@ -7,9 +7,10 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
-from cosurgeon.control.shared import SharedControlConfig, TrialLog, TrialResult
+from cosurgeon.control.controller import SharedControlConfig
 from cosurgeon.errors import ConfigError
 from cosurgeon.operators.base import HumanCommand, OperatorContext
 from cosurgeon.operators.population import SurgeonPopulation
@@ -17,6 +18,7 @@ from cosurgeon.operators.simulated import SimulatedSurgeon, SurgeonFactory
 from cosurgeon.study.protocol import get_protocol
 from cosurgeon.study.runner import ParticipantSource, SurgeonSource, run_study
 from cosurgeon.study.storage import StudyDB
+from cosurgeon.trial.log import TrialLog, TrialResult
 
 CFG = SharedControlConfig(time_limit=20.0)
 
@@ -64,7 +66,10 @@ class FakeSource:
 def fake_trial(operator: Hand, agent: Any, mode: str, target: str, obstacle: str, **kw: Any) -> TrialResult:
     """Runs no simulation: the trial "takes" the operator's seconds and places the block."""
     t = operator.who.seconds
-    return TrialResult(mode, target, obstacle, kw["seed"], "success", t, [], [], 0.0, 0.0, 0.0, 0, 0.0, 0, TrialLog())
+    zero = np.zeros(3)
+    log = TrialLog([0.0], [zero], [zero], [zero], [0.0], [0.0], ["human"], ["human"], [False], [False], [0.0], [0.0])
+    log.tip = [zero.astype(np.float32)]
+    return TrialResult(mode, target, obstacle, kw["seed"], "success", t, [], [], 0, log)  # one tick of t seconds
 
 
 def no_agent(cfg: SharedControlConfig) -> Any:

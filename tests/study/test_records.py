@@ -99,7 +99,7 @@ def test_a_row_is_a_record_of_the_slot_the_metrics_and_the_agent_alone() -> None
 def test_metrics_that_do_not_fit_the_record_are_refused() -> None:
     from cosurgeon.study.metrics import trial_metrics
 
-    metrics = trial_metrics(make_result(), 0.02).row()
+    metrics = trial_metrics(make_result()).row()
     slot = dict(participant=0, trial_index=0, block=0, phase="test", mode="sup", target="far", obstacle="none")
     TrialRecord(**slot, seed=0, log_path="x", **metrics)
     with pytest.raises(TypeError, match="unexpected keyword argument 'tremor'"):

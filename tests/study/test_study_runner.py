@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from cosurgeon.control.shared import SharedControlConfig
+from cosurgeon.control.controller import SharedControlConfig
 from cosurgeon.experts import ScriptedExpert
 from cosurgeon.study.protocol import get_protocol
 from cosurgeon.study.runner import next_slot, run_study, study_status
@@ -208,9 +208,9 @@ def test_parallel_workers_store_the_same_trials_as_one_process(tmp_path: Path) -
 
 
 def test_a_person_goes_through_the_same_runner(tmp_path: Path) -> None:
-    from cosurgeon.control.shared import run_trial
     from cosurgeon.operators.simulated import SimulatedSurgeon
     from cosurgeon.study.runner import run_person
+    from cosurgeon.trial.loop import run_trial
 
     # A simulated surgeon stands in for the person's device here; the runner treats it as any operator.
     seen: list[tuple[int, str]] = []
@@ -255,10 +255,10 @@ def test_person_study_cli_checks_its_arguments(tmp_path: Path, monkeypatch: pyte
 
 
 def test_an_aborted_trial_is_not_stored_and_runs_again(tmp_path: Path) -> None:
-    from cosurgeon.control.shared import run_trial
     from cosurgeon.errors import CosurgeonError
     from cosurgeon.operators.simulated import SimulatedSurgeon
     from cosurgeon.study.runner import run_person
+    from cosurgeon.trial.loop import run_trial
 
     class Unplugged(SimulatedSurgeon):
         """A device that stops answering after one second."""
@@ -316,8 +316,8 @@ def test_repeated_blocks_seed_each_attempt_by_block_and_attempt_so_variants_stay
     """In the simulation protocol a block repeats until three successes. Its attempts are seeded by (block, attempt),
     not by the running trial index: a study in which one mode needs more attempts (a prediction variant) gives the
     later blocks the same seeds, so they are the same trials."""
-    from cosurgeon.control.shared import run_trial
     from cosurgeon.operators.simulated import SimulatedSurgeon, SurgeonParams
+    from cosurgeon.trial.loop import run_trial
 
     ok = run_trial(SimulatedSurgeon(SurgeonParams()), None, "fc", "far", "none", seed=1,
                    config=SharedControlConfig(time_limit=200.0))  # fmt: skip

@@ -1,7 +1,7 @@
 """``cosurgeon bench control``: the per-tick cost of shared control, physics excluded.
 
 Method. A SUP trial with a simulated surgeon and the agent is run once through
-:func:`cosurgeon.control.shared.run_shared_trial`, untimed, recording every tick's operator context, observation and
+:func:`cosurgeon.trial.loop.run_shared_trial`, untimed, recording every tick's operator context, observation and
 deviation distance D. Then each tick's non-physics stages are replayed in order, against fresh copies of the operator,
 the agent and the :class:`~cosurgeon.control.controller.SharedController` (the very component the loop runs, not a
 copy of its logic), and each stage is timed per tick:
@@ -14,7 +14,7 @@ copy of its logic), and each stage is timed per tick:
 - ``safety``: :func:`~cosurgeon.control.safety.bound_command`.
 
 ``tick`` is their sum, per tick. Re-planning the reference path is simulation, not per-tick work; it happens on stage
-changes (in a background thread with :class:`~cosurgeon.control.planner.ThreadedPlanner`) and is reported separately
+changes (in a background thread with :class:`~cosurgeon.trial.planner.ThreadedPlanner`) and is reported separately
 as ``path_regeneration_ms``.
 """
 
@@ -27,11 +27,12 @@ from typing import Any
 import numpy as np
 
 from cosurgeon.control.controller import SharedControlConfig, SharedController
-from cosurgeon.control.planner import RolloutPlanner
 from cosurgeon.control.safety import SafetyLimits, bound_command
-from cosurgeon.control.shared import run_shared_trial
+from cosurgeon.envs.observation import task_view
 from cosurgeon.operators.base import HumanCommand, Operator, OperatorContext
 from cosurgeon.robots.base import TipPose
+from cosurgeon.trial.loop import run_shared_trial
+from cosurgeon.trial.planner import RolloutPlanner
 
 __all__ = ["bench_control"]
 
@@ -87,7 +88,7 @@ def bench_control(
 
     cfg = SharedControlConfig(time_limit=60.0)
     rec = _Recorder(make_operator())
-    robot = SimRobot(target, obstacle, cfg.control_dt, cfg.max_speed, cfg.time_limit)
+    robot = SimRobot(target, obstacle, cfg.control_dt, cfg.max_speed)
     env_kwargs: dict[str, Any] = {
         "target": target,
         "obstacle": obstacle,
@@ -105,7 +106,7 @@ def bench_control(
     planner.plan(robot.snapshot(), robot.observation())
     regen_ms = 1000 * (time.perf_counter() - t0)
     best = {s: np.full(n, np.inf) for s in STAGES}
-    limits = SafetyLimits(cfg.max_speed * cfg.control_dt, cfg.max_yaw_rate * cfg.control_dt, robot.workspace_box)
+    limits = SafetyLimits(cfg.step_len, cfg.yaw_step, robot.workspace_box)
     setpoints = [TipPose(np.asarray(c.obs[:3], dtype=np.float64), float(c.obs[3])) for c in contexts]
     for _ in range(repeats):
         op, agent = make_operator(), make_agent(cfg)
@@ -120,7 +121,7 @@ def bench_control(
             c2 = time.perf_counter_ns()
             planner.distance(ctx.obs[:3])
             c3 = time.perf_counter_ns()
-            command, _ = controller.step(cmd, act, ctx.obs, float(d_log[i]))
+            command, _ = controller.step(cmd, act, task_view(ctx.obs, time=ctx.time), float(d_log[i]))
             c4 = time.perf_counter_ns()
             bound_command(setpoints[i], command.dx, command.dyaw, limits)
             c5 = time.perf_counter_ns()

@@ -313,7 +313,7 @@ def evaluate_generalization_cmd(
     click.echo(f"wrote {', '.join(record['figures'])} and {out / 'generalization.json'}")
 
 
-#: The dVRK study's four conditions (``cosurgeon.control.deployed.DEPLOYED_VARIANTS``; here without importing it).
+#: The dVRK study's four conditions (``cosurgeon.trial.deployed.DEPLOYED_VARIANTS``; here without importing it).
 _DEPLOYED_CONDITIONS: tuple[tuple[str, str], ...] = (
     ("close", "none"),
     ("close", "visual"),
@@ -343,8 +343,8 @@ def evaluate_deployed_cmd(
 
     from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.control.controller import SharedControlConfig
-    from cosurgeon.control.deployed import evaluate_deployed
     from cosurgeon.provenance import config_dict, run_record
+    from cosurgeon.trial.deployed import evaluate_deployed
 
     names = [a.strip() for a in agents.split(",") if a.strip()]
     if not names:

@@ -160,7 +160,7 @@ def study_run(
 
     from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.backend import DEFAULT_LOCAL_WORKERS
-    from cosurgeon.control.shared import SharedControlConfig
+    from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.study.protocol import get_protocol
     from cosurgeon.study.runner import run_study
 
@@ -223,11 +223,11 @@ def _run_person_cli(
 ) -> dict[str, Any]:
     """One person through the study runner: a prompt before each trial, the viewer, then the forms of
     :func:`cosurgeon.study.forms.after_block_forms` at the terminal."""
-    from cosurgeon.control.teleop import teleop as run_teleop
     from cosurgeon.study.forms import after_block_forms, trial_announcement
     from cosurgeon.study.protocol import get_protocol
     from cosurgeon.study.runner import run_person
     from cosurgeon.study.storage import StudyDB
+    from cosurgeon.trial.teleop import teleop as run_teleop
 
     if not os.environ.get("DISPLAY"):
         raise CosurgeonError("a person's study needs a display for the viewer: run it on a desktop, or under Xvfb")

@@ -1,6 +1,6 @@
 """``cosurgeon trial`` (one shared-control trial, headless) and ``cosurgeon teleop`` (a person in the viewer).
 
-Thin: parse, call :func:`cosurgeon.control.shared.run_trial` / :func:`cosurgeon.control.teleop.teleop`, print the
+Thin: parse, call :func:`cosurgeon.trial.loop.run_trial` / :func:`cosurgeon.trial.teleop.teleop`, print the
 metrics of :mod:`cosurgeon.study.metrics`.
 """
 
@@ -57,11 +57,12 @@ def trial_cmd(
 ) -> None:
     """Run one shared-control trial headless (on the simulator, or a dVRK over CRTK) and report its metrics."""
     from cosurgeon.agents.registry import shared_control_agent
+    from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.control.modes import as_mode
-    from cosurgeon.control.shared import SharedControlConfig, run_trial
     from cosurgeon.provenance import run_record
     from cosurgeon.robots.registry import make_robot
     from cosurgeon.study.metrics import trial_metrics
+    from cosurgeon.trial.loop import run_trial
 
     cfg = SharedControlConfig(time_limit=time_limit)
     op = make_operator(operator_spec, seed)
@@ -73,10 +74,10 @@ def trial_cmd(
         if robot is not None:
             robot.close()
     if record_demos is not None:
-        from cosurgeon.control.shared import record_trials_as_demos
+        from cosurgeon.trial.demos import record_trials_as_demos
 
         record_trials_as_demos(record_demos, [r], f"{operator_spec} ({mode})")
-    metrics = trial_metrics(r, cfg.control_dt).as_json()
+    metrics = trial_metrics(r).as_json()
     record = run_record(
         "trial",
         {
@@ -96,8 +97,9 @@ def trial_cmd(
         return
     outcome = "success" if metrics["success"] else ("placed, with failures" if metrics["placed"] else r.status)
     click.echo(
-        f"{mode} {target}/{obstacle}: {outcome} in {r.completion_time:.1f} s, human input {r.human_input:.3f} m, "
-        f"clutch {r.clutch_count}x ({r.clutch_time:.1f} s), mean k_alpha {metrics['k_alpha_mean']:.2f}, "
+        f"{mode} {target}/{obstacle}: {outcome} in {r.completion_time:.1f} s, human input "
+        f"{metrics['human_input_m']:.3f} m, clutch {metrics['clutch_count']}x ({metrics['clutch_time_s']:.1f} s), "
+        f"mean k_alpha {metrics['k_alpha_mean']:.2f}, "
         f"failures {metrics['failures']}"
     )
 
@@ -156,10 +158,10 @@ def teleop(
 ) -> None:
     """Teleoperate the PSM in the MuJoCo viewer, alone (fc) or sharing control with the agent."""
     from cosurgeon.agents.registry import shared_control_agent
+    from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.control.modes import as_mode
-    from cosurgeon.control.shared import SharedControlConfig
-    from cosurgeon.control.teleop import read_key_script
-    from cosurgeon.control.teleop import teleop as run_teleop
+    from cosurgeon.trial.teleop import read_key_script
+    from cosurgeon.trial.teleop import teleop as run_teleop
 
     op: Operator = device_operator(device)
     keys = read_key_script(keys_path) if keys_path is not None else []
@@ -174,10 +176,12 @@ def teleop(
         op, pol, as_mode(mode), target, obstacle, seed=seed, config=cfg, key_script=keys, screenshot=screenshot
     )
     if record_demos is not None:
-        from cosurgeon.control.shared import record_trials_as_demos
+        from cosurgeon.trial.demos import record_trials_as_demos
 
         record_trials_as_demos(record_demos, [r], f"{device} ({mode})")
+    from cosurgeon.study import metrics
+
     click.echo(
-        f"{mode} {target}/{obstacle}: {r.status} in {r.completion_time:.1f} s, human input {r.human_input:.3f} "
-        f"m, clutch {r.clutch_count}x, failures {sorted(set(r.failures))}"
+        f"{mode} {target}/{obstacle}: {r.status} in {r.completion_time:.1f} s, human input "
+        f"{metrics.human_input(r):.3f} m, clutch {metrics.clutch_count(r)}x, failures {sorted(set(r.failures))}"
     )

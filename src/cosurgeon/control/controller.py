@@ -9,7 +9,8 @@ command and a record:
 2. **Human command** ``dx_h = filter(p_h)_k - filter(p_h)_{k-1}``. ``p_h`` is the integrated hand position times
    ``motion_scale`` (dVRK default 0.2), frozen while the clutch is pressed, so the hand can be repositioned without
    moving the robot. ``filter`` is the tremor filter; in FC it is the only processing.
-3. **Agent command** ``dx_a = action[:3] * max_speed * control_dt`` (and its yaw and jaw) from the agent's action.
+3. **Agent command** ``dx_a = action[:3] * max_speed * control_dt`` (and its yaw and jaw) from the agent's action,
+   decoded by the one :class:`~cosurgeon.task.action.ActionCodec`.
 4. **Mode and law** (:mod:`cosurgeon.control.modes`): Table I and the take-over pedal choose ``blend``, ``human`` or
    ``agent``. In ``blend`` the configured arbiter (eqs. (1)-(2) by default, :mod:`cosurgeon.control.arbitration`)
    combines ``dx_h`` and ``dx_a`` given the deviation distance ``D``. The yaw and jaw rules say who commands the wrist
@@ -35,17 +36,13 @@ from cosurgeon.control.arbitration import Arbiter, make_arbiter
 from cosurgeon.control.deviation import DeviationConfig
 from cosurgeon.control.modes import JAW_RULES, YAW_RULES, Mode, as_mode, check_choice, mode_law
 from cosurgeon.control.tremor import TREMOR_FILTERS, TremorFilter, make_tremor_filter
-from cosurgeon.envs.observation import OBS_LAYOUT
 from cosurgeon.errors import ConfigError
 from cosurgeon.operators.base import HumanCommand
+from cosurgeon.task import ActionCodec, TaskView
 
 __all__ = ["ARBITER_NAMES", "RobotCommand", "SharedControlConfig", "SharedController", "TickRecord"]
 
 ARBITER_NAMES: tuple[str, ...] = ("priority", "linear", "fixed", "switch")
-_TIP = OBS_LAYOUT["tip_pos"].start
-_REL = OBS_LAYOUT["block_rel"].start
-_GOAL = OBS_LAYOUT["goal_pos"].start
-_GRASPED = OBS_LAYOUT["grasped"].start
 
 
 @dataclass(frozen=True)
@@ -114,6 +111,21 @@ class SharedControlConfig:
         if self.tremor_filter != "none":
             check_choice("tremor filter", self.tremor_filter, tuple(TREMOR_FILTERS))
         self.make_arbiter()  # validates the arbiter's own parameters
+
+    @property
+    def step_len(self) -> float:
+        """Tool-tip translation per tick at action magnitude 1 [m] (``max_speed * control_dt``)."""
+        return self.max_speed * self.control_dt
+
+    @property
+    def yaw_step(self) -> float:
+        """Yaw change per tick at action magnitude 1 [rad] (``max_yaw_rate * control_dt``)."""
+        return self.max_yaw_rate * self.control_dt
+
+    @property
+    def codec(self) -> ActionCodec:
+        """The action codec of this loop (normalised agent actions to increments per tick)."""
+        return ActionCodec(self.step_len, self.yaw_step)
 
     def make_arbiter(self) -> Arbiter:
         """The configured arbitration law."""
@@ -188,8 +200,8 @@ class SharedController:
         >>> from cosurgeon.operators.base import HumanCommand
         >>> c = SharedController("sup")
         >>> c.reset()
-        >>> obs = np.zeros(19, dtype=np.float32)
-        >>> cmd, rec = c.step(HumanCommand(), np.array([1.0, 0, 0, 0, 1.0]), obs, D=0.0)
+        >>> view = TaskView((0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), False, time=0.0)
+        >>> cmd, rec = c.step(HumanCommand(), np.array([1.0, 0, 0, 0, 1.0]), view, D=0.0)
         >>> rec.law, rec.authority, round(float(cmd.dx[0]), 6)
         ('blend', 'agent', 0.001)
     """
@@ -199,8 +211,7 @@ class SharedController:
         self.config = config or SharedControlConfig()
         cfg = self.config
         self.arbiter = cfg.make_arbiter()
-        self._step_len = cfg.max_speed * cfg.control_dt
-        self._yaw_step = cfg.max_yaw_rate * cfg.control_dt
+        self._codec = cfg.codec
         self._filter: TremorFilter | None = (
             None if cfg.tremor_filter == "none" else make_tremor_filter(1.0 / cfg.control_dt, cfg.tremor_filter)
         )
@@ -208,8 +219,6 @@ class SharedController:
 
     def reset(self) -> None:
         """Start a trial: clear the filter, the hand position, the pedal latch, the timers."""
-        self.time = 0.0
-        self._ticks = 0
         self._p_h = np.zeros(3)
         self._filtered_prev = np.zeros(3)
         if self._filter is not None:
@@ -229,7 +238,7 @@ class SharedController:
         self,
         human: HumanCommand,
         agent_action: NDArray[np.floating] | None,
-        observation: NDArray[np.floating],
+        view: TaskView,
         D: float,
     ) -> tuple[RobotCommand, TickRecord]:
         """One control tick.
@@ -238,14 +247,14 @@ class SharedController:
             human: the operator's command this tick (``valid=False`` for a dropout).
             agent_action: the agent's normalised action (5,) ``[vx, vy, vz, yaw_rate, jaw]`` in [-1, 1], or None
                 (no agent; the agent's command is zero and it never holds the jaw).
-            observation: the observation (19,) (only the tip, the grasp tab, the goal and the grasp flag are read).
+            view: the tick's task view: its time [s] (the trial's clock), the tip and the current target.
             D: distance from the tool tip to the agent's reference path [m]; NaN when no path is kept.
 
         Returns:
             The robot command and the tick's record.
         """
         cfg = self.config
-        t = self.time
+        t = view.time
         events: list[dict[str, Any]] = []
         abort: str | None = None
         valid = human.valid and _finite(human.dpos) and math.isfinite(human.dyaw)
@@ -278,24 +287,16 @@ class SharedController:
         # Agent command.
         use_agent = agent_action is not None and self.mode != "fc"
         if use_agent:
-            ax, ay, az, aw, aj = (float(v) for v in agent_action[:5])  # type: ignore[index]
-            dx_a = np.array((_clip1(ax), _clip1(ay), _clip1(az))) * self._step_len
-            dyaw_a = _clip1(aw) * self._yaw_step
-            jaw_a = aj < 0.0
+            inc = self._codec.decode(agent_action)  # type: ignore[arg-type]
+            dx_a, dyaw_a, jaw_a = np.array(inc.dx), inc.dyaw, inc.jaw_closed
         else:
             dx_a, dyaw_a, jaw_a = _ZERO3, 0.0, human.jaw_closed
         self.agent_velocity = dx_a / cfg.control_dt
 
         # Mode and law.
-        obs = observation
-        tx, ty = float(obs[_TIP]), float(obs[_TIP + 1])
-        grasped = float(obs[_GRASPED]) > 0.5
-        if grasped:
-            gx, gy = float(obs[_GOAL]), float(obs[_GOAL + 1])
-        else:
-            gx, gy = tx + float(obs[_REL]), ty + float(obs[_REL + 1])
+        grasped = view.grasped
         was_near = self._near == (True, grasped)  # near the same target on the last tick
-        near = math.hypot(tx - gx, ty - gy) <= (cfg.near_exit_radius if was_near else cfg.near_radius)
+        near = view.target_distance() <= (cfg.near_exit_radius if was_near else cfg.near_radius)
         self._near = (near, grasped)
         law = mode_law(self.mode, near, self.pedal_latched)
         if law == "blend":
@@ -325,8 +326,6 @@ class SharedController:
         if hold:
             dx, dyaw, jaw = _ZERO3, 0.0, self._jaw
         self._jaw = jaw
-        self._ticks += 1
-        self.time = self._ticks * cfg.control_dt
         record = TickRecord(
             time=t,
             dx_h=dx_h,
@@ -373,7 +372,3 @@ def _finite(v: NDArray[np.floating]) -> bool:
     if type(v) is np.ndarray and v.dtype == np.float64 and v.ndim == 1:
         return all(map(math.isfinite, v.tolist()))
     return bool(np.isfinite(v).all())
-
-
-def _clip1(v: float) -> float:
-    return -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)

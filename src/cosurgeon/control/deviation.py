@@ -5,7 +5,7 @@ cosurgeon makes that concrete:
 
 - **Reference path.** The agent's own rollout in a cloned simulation, starting from the state where the current task
   stage began. It is a polyline of tool-tip positions of at most ``horizon_s`` seconds, and it stops early at success.
-  The planners are in :mod:`cosurgeon.control.planner`.
+  The planners are in :mod:`cosurgeon.trial.planner`.
 - **D** is the distance from the current tool tip to that polyline [m]: the minimum over its segments.
 - **Regeneration.** The path is regenerated when the task stage changes (grasp, release) or the block is dropped,
   since the old path no longer describes what the agent will do. It is also regenerated after the operator has been

@@ -11,6 +11,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from cosurgeon.task import TaskView
+
 __all__ = [
     "OBSTACLE_DIM",
     "OBS_DIM",
@@ -23,6 +25,7 @@ __all__ = [
     "extend_observation",
     "obs_bounds",
     "obstacle_descriptor",
+    "task_view",
 ]
 
 #: Slices of the observation vector. Positions are world (task-frame) coordinates [m], angles [rad].
@@ -120,3 +123,25 @@ def build_observation(
     obs[15:18] = np.asarray(goal_pos, dtype=np.float64)
     obs[18] = 1.0 if grasped else 0.0
     return np.clip(obs, OBS_LOW, OBS_HIGH, out=obs)
+
+
+def task_view(obs: NDArray[np.floating], tip: ArrayLike | None = None, time: float = 0.0) -> TaskView:
+    """The :class:`~cosurgeon.task.view.TaskView` of an observation (19,) or longer.
+
+    Args:
+        obs: the observation.
+        tip: the measured tool-tip position (3,) [m] (a robot's ``measured_cp``); None: the observation's. It is kept
+            at the observation's float32 precision, so the controller, the agent and D see one tip.
+        time: the tick's start on the trial's clock [s].
+    """
+    ox, oy, oz = float(obs[0]), float(obs[1]), float(obs[2])
+    t32 = (ox, oy, oz) if tip is None else tuple(float(v) for v in np.asarray(tip, dtype=np.float32)[:3])
+    grasp = (ox + float(obs[12]), oy + float(obs[13]), oz + float(obs[14]))  # block_rel is tab minus the observed tip
+    return TaskView(
+        tip=(t32[0], t32[1], t32[2]),
+        yaw=float(obs[3]),
+        grasp_point=grasp,
+        goal=(float(obs[15]), float(obs[16]), float(obs[17])),
+        grasped=float(obs[18]) > 0.5,
+        time=time,
+    )

@@ -34,6 +34,7 @@ from cosurgeon.errors import ConfigError, InvalidActionError, StartStateError
 from cosurgeon.sim.events import FAILURE_KINDS, Event
 from cosurgeon.sim.peg_transfer import PegTransferSim, Workspace
 from cosurgeon.sim.scene import OBSTACLES, SceneLayout, obstacle_pose, sample_obstacle_pose
+from cosurgeon.task import ActionCodec
 
 __all__ = [
     "OBSTACLE_POSES",
@@ -163,6 +164,8 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.control_dt = float(control_dt)
         self.max_speed = float(max_speed)
         self.max_yaw_rate = float(max_yaw_rate)
+        #: The one action codec (normalised action <-> increments per step), shared with the shared controller.
+        self.codec = ActionCodec.for_rate(self.max_speed, self.max_yaw_rate, self.control_dt)
         self.time_limit = float(time_limit)
         self.reward_type = reward_type
         self.terminate_on_failure = bool(terminate_on_failure)
@@ -263,14 +266,17 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         vals = a.tolist()
         if not all(math.isfinite(v) for v in vals):
             raise InvalidActionError(f"action contains NaN or inf: {vals}; the simulation state was not changed")
-        vx, vy, vz, wz, jaw = (min(1.0, max(-1.0, v)) for v in vals)
+        (dx, dy, dz), _, close_jaw = self.codec.decode(vals)
         sim = self.sim
-        dt = self.control_dt
-        step = self.max_speed * dt
         sp = sim.tip_setpoint
-        target = (float(sp[0]) + vx * step, float(sp[1]) + vy * step, float(sp[2]) + vz * step)
-        yaw = min(math.pi, max(-math.pi, sim.yaw_setpoint + wz * self.max_yaw_rate * dt))
-        return self.step_to(target, yaw, jaw < 0.0)
+        target = (float(sp[0]) + dx, float(sp[1]) + dy, float(sp[2]) + dz)
+        # The yaw keeps the env's own order of operations, (a * rate) * dt, where the codec computes a * (rate * dt):
+        # the two differ in the last bit for some actions, which changes training runs and the reference-path rollouts
+        # of SUP and SEG-S trials (measured with scripts/fingerprint.py). Moving the env to the codec's yaw is a model
+        # revision, left for the next re-calibration (docs/architecture.md).
+        wz = min(1.0, max(-1.0, vals[3]))
+        yaw = min(math.pi, max(-math.pi, sim.yaw_setpoint + wz * self.max_yaw_rate * self.control_dt))
+        return self.step_to(target, yaw, close_jaw)
 
     def step_to(
         self, tip_target: tuple[float, float, float], yaw_target: float, close_jaw: bool

@@ -19,7 +19,6 @@ def make_robot(
     obstacle: str,
     control_dt: float,
     max_speed: float = 0.05,
-    time_limit: float = 120.0,
     **kwargs: Any,
 ) -> Robot:
     """Build the robot named by ``spec`` for a task variant.
@@ -29,7 +28,6 @@ def make_robot(
         target, obstacle: the task variant.
         control_dt: control period [s].
         max_speed: the agents' speed scale [m/s] (the simulator's tracking bound).
-        time_limit: the simulated env's truncation time [s].
         **kwargs: passed to the backend (e.g. ``registration``, ``config`` for :class:`CRTKRobot`).
 
     Raises:
@@ -39,7 +37,7 @@ def make_robot(
     if spec == "sim":
         from cosurgeon.robots.sim import SimRobot
 
-        return SimRobot(target, obstacle, control_dt, max_speed, time_limit, **kwargs)
+        return SimRobot(target, obstacle, control_dt, max_speed, **kwargs)
     if spec.startswith("crtk:") or spec.startswith("crtk"):
         from cosurgeon.robots.crtk import CRTKRobot, parse_robot_spec
 

@@ -3,7 +3,9 @@ CRTK-style :class:`~cosurgeon.robots.base.Robot` interface.
 
 ``servo_cp`` and ``jaw_servo_jp`` store the setpoint; ``tick`` simulates one control period towards it
 (:meth:`PegTransferEnv.step_to`), on the simulation clock. The task frame is the simulator's world frame, so no
-registration is needed. ``snapshot`` gives the exact simulator state to the reference-path planner.
+registration is needed. ``snapshot`` gives the exact simulator state to the reference-path planner. The robot has no
+time limit of its own: a trial's is the loop's (``SharedControlConfig.time_limit``), and the env's truncation is not
+read here.
 """
 
 from __future__ import annotations
@@ -26,7 +28,6 @@ class SimRobot:
         obstacle: ``"none"``, ``"visual"`` or ``"physical"``.
         control_dt: control period [s], a whole multiple of the 4 ms physics step.
         max_speed: the agents' speed scale [m/s] (also bounds the simulator's tracking lead).
-        time_limit: the env's truncation time [s] (the trial loop keeps its own limit too).
         **env_kwargs: any other ``PegTransferEnv`` argument (``render_mode``, ``layout``, ...).
     """
 
@@ -36,7 +37,6 @@ class SimRobot:
         obstacle: str = "none",
         control_dt: float = 0.02,
         max_speed: float = 0.05,
-        time_limit: float = 120.0,
         **env_kwargs: Any,
     ) -> None:
         from cosurgeon.envs.peg_transfer import PegTransferEnv
@@ -46,7 +46,6 @@ class SimRobot:
             obstacle=obstacle,
             control_dt=control_dt,
             max_speed=max_speed,
-            time_limit=time_limit,
             **env_kwargs,
         )
         self.target, self.obstacle = target, obstacle

@@ -298,10 +298,10 @@ def simulate_fc(
         ``placed``, ``success``, ``completion_time`` [s] (the end time when not placed).
     """
     from cosurgeon.control.controller import SharedControlConfig
-    from cosurgeon.control.shared import run_trial
     from cosurgeon.operators.population import SurgeonPopulation
     from cosurgeon.study import metrics
     from cosurgeon.study.protocol import get_protocol
+    from cosurgeon.trial.loop import run_trial
 
     if people < 1 or attempts < 1:
         raise ConfigError(f"people and attempts must be at least 1, got {people} and {attempts}")
@@ -326,7 +326,7 @@ def simulate_fc(
                 break  # this participant's block is done (the unused seeds keep the others' seeds unchanged)
             result = run_trial(factory(person), None, "fc", target, obstacle, seed=int(tseed.generate_state(1)[0]),
                                config=cfg)  # fmt: skip
-            m = metrics.trial_metrics(result, cfg.control_dt)
+            m = metrics.trial_metrics(result)
             successes += bool(m.success)
             used += float(m.completion_time)
             out.append(

@@ -1,7 +1,7 @@
 """Trial metrics as the paper defines them: the one place they are computed from a trial's result.
 
 Every study number starts here. :func:`trial_metrics` turns one
-:class:`~cosurgeon.control.shared.TrialResult` into a :class:`TrialMetrics`. The study runner stores its
+:class:`~cosurgeon.trial.loop.TrialResult` into a :class:`TrialMetrics`. The study runner stores its
 :meth:`~TrialMetrics.row`, ``cosurgeon trial`` prints its :meth:`~TrialMetrics.as_json`, and the report aggregates the
 stored rows with the functions below (:func:`completion_summary`, :func:`ratios_to_control`,
 :func:`obstacle_interactions`).
@@ -41,30 +41,40 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any, NamedTuple
 
+import numpy as np
+from numpy.typing import ArrayLike
+
 from cosurgeon.errors import ConfigError, optional_imports
 from cosurgeon.sim.events import FAILURE_KINDS  # the failure events, defined with the event kinds
+from cosurgeon.trial.log import failure_kinds, placed, success  # a trial's outcome, defined with its result
 
 if TYPE_CHECKING:
     import pandas as pd
 
-    from cosurgeon.control.shared import TrialResult
+    from cosurgeon.trial.log import TrialResult
 
 __all__ = [
     "FAILURE_KINDS",
+    "K_ALPHA_LEVELS",
     "METRIC_UNITS",
     "KaplanMeier",
     "TrialMetrics",
     "agent_rescues",
+    "clutch_count",
+    "clutch_time",
     "completion_summary",
     "completion_time",
     "failure_kinds",
     "hand_path",
     "human_contribution",
     "human_input",
+    "human_input_rate",
+    "k_alpha_level_times",
     "kaplan_meier",
     "obstacle_contacts",
     "obstacle_interactions",
     "paper_success_rate",
+    "path_length",
     "placed",
     "ratios_to_control",
     "success",
@@ -86,27 +96,6 @@ METRIC_UNITS: dict[str, str] = {
 
 
 # ------------------------------------------------------------------------------------------------------- one trial
-def failure_kinds(result: TrialResult) -> tuple[str, ...]:
-    """The kinds of failure events in a trial, sorted and without repeats (a subset of :data:`FAILURE_KINDS`)."""
-    kinds = set(result.failures) | {str(e.get("kind")) for e in result.events}
-    return tuple(sorted(k for k in kinds if k in FAILURE_KINDS))
-
-
-def placed(result: TrialResult) -> bool:
-    """The block ended on the goal peg (``status == "success"``), whatever happened on the way."""
-    return result.status == "success"
-
-
-def success(result: TrialResult) -> bool:
-    """A successful peg transfer as the paper defines it: the block on the goal peg and no failure event.
-
-    The paper (II-C): "successful peg transfers are defined as the relocation of the block from the starting peg to the
-    goal peg without failures, which are events such as peg dropping or collisions with the environment". A trial that
-    placed the block after a drop or a collision is not a success.
-    """
-    return placed(result) and not failure_kinds(result)
-
-
 def completion_time(result: TrialResult) -> float | None:
     """The completion time [s] of a placed trial, or None: a trial that did not place the block is censored.
 
@@ -131,7 +120,42 @@ def human_contribution(result: TrialResult) -> float:
 
 def human_input(result: TrialResult) -> float:
     """Path length of the filtered, scaled human command in tool space, ``sum(|dx_h|)`` [m] (schema 1's measure)."""
-    return float(result.human_input)
+    if not result.log.time:
+        return 0.0
+    return float(np.linalg.norm(np.asarray(result.log.dx_h).reshape(-1, 3), axis=1).sum())
+
+
+def human_input_rate(result: TrialResult) -> float:
+    """:func:`human_input` per second of the trial [m/s] (0 for a trial of no ticks)."""
+    duration = result.completion_time
+    return human_input(result) / duration if duration > 0 else 0.0
+
+
+def clutch_time(result: TrialResult) -> float:
+    """Time with the clutch pressed [s]."""
+    return float(np.asarray(result.log.clutch, dtype=bool).sum()) * result.dt
+
+
+def clutch_count(result: TrialResult) -> int:
+    """Clutch presses: ticks where the clutch went down (a trial that starts clutched counts one)."""
+    clutch = np.asarray(result.log.clutch, dtype=bool)
+    return int(np.sum(clutch[1:] & ~clutch[:-1]) + clutch[0]) if clutch.size else 0
+
+
+def path_length(result: TrialResult) -> float:
+    """Path length of the tool tip [m]."""
+    tip = np.asarray(result.log.tip).reshape(-1, 3)
+    return float(np.linalg.norm(np.diff(tip, axis=0), axis=1).sum()) if len(tip) > 1 else 0.0
+
+
+#: k_alpha bins for "time spent at each level": agent-led, mostly agent, mostly human, human.
+K_ALPHA_LEVELS: tuple[tuple[float, float], ...] = ((0.0, 0.01), (0.01, 0.5), (0.5, 0.99), (0.99, 1.01))
+
+
+def k_alpha_level_times(k_alpha: ArrayLike, dt: float) -> dict[str, float]:
+    """Time spent in each :data:`K_ALPHA_LEVELS` bin [s], from per-tick k_alpha values and the tick ``dt`` [s]."""
+    k = np.asarray(k_alpha, dtype=float)
+    return {f"{lo:.2f}-{hi:.2f}": float(((k >= lo) & (k < hi)).sum() * dt) for lo, hi in K_ALPHA_LEVELS}
 
 
 def obstacle_contacts(result: TrialResult) -> int:
@@ -178,7 +202,7 @@ class TrialMetrics:
     k_alpha_mean: float
     """Mean k_alpha over the ticks."""
     k_alpha_time: dict[str, float]
-    """Time at each k_alpha level [s] (:data:`cosurgeon.control.shared.K_ALPHA_LEVELS`)."""
+    """Time at each k_alpha level [s] (:data:`K_ALPHA_LEVELS`)."""
 
     @property
     def censored(self) -> bool:
@@ -223,19 +247,16 @@ class TrialMetrics:
         return out
 
 
-def trial_metrics(result: TrialResult, dt: float) -> TrialMetrics:
+def trial_metrics(result: TrialResult) -> TrialMetrics:
     """All metrics of one trial.
 
     Args:
-        result: the trial's result and per-tick log (:func:`cosurgeon.control.shared.run_trial`).
-        dt: the control tick [s] (``SharedControlConfig.control_dt``), for the time at each k_alpha level.
+        result: the trial's result and per-tick log (:func:`cosurgeon.trial.loop.run_trial`); its ``dt`` is the
+            control tick [s] the log was taken at.
     """
-    import numpy as np
-
-    from cosurgeon.control.shared import k_alpha_level_times
-
+    dt = result.dt
     if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-        raise ConfigError(f"dt must be the control tick in seconds (> 0), got {dt!r}")
+        raise ConfigError(f"the trial's dt must be the control tick in seconds (> 0), got {dt!r}")
     k = np.asarray(result.log.k_alpha, dtype=float)
     return TrialMetrics(
         status=result.status,
@@ -244,12 +265,12 @@ def trial_metrics(result: TrialResult, dt: float) -> TrialMetrics:
         failures=failure_kinds(result),
         completion_time=float(result.completion_time),
         human_input=human_input(result),
-        human_input_rate=float(result.human_input_rate),
+        human_input_rate=float(human_input_rate(result)),
         hand_path=hand_path(result),
         human_contribution=human_contribution(result),
-        clutch_time=float(result.clutch_time),
-        clutch_count=int(result.clutch_count),
-        path_length=float(result.path_length),
+        clutch_time=float(clutch_time(result)),
+        clutch_count=int(clutch_count(result)),
+        path_length=float(path_length(result)),
         obstacle_contacts=obstacle_contacts(result),
         authority_switches=sum(e.get("kind") == "authority" for e in result.events),
         k_alpha_mean=float(k.mean()) if k.size else 0.0,

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # not at run time: importing cosurgeon.control loads SciPy, and the database needs none of it
     from cosurgeon.control.modes import Mode
-    from cosurgeon.control.shared import TrialStatus
+    from cosurgeon.trial.log import TrialStatus
 
 __all__ = ["NULLABLE_COLUMNS", "TRIAL_COLUMNS", "TrialRecord", "trials_ddl"]
 

@@ -33,9 +33,9 @@ if TYPE_CHECKING:
     from cosurgeon.agents.policy import Policy
     from cosurgeon.backend import Backend
     from cosurgeon.control.controller import SharedControlConfig
-    from cosurgeon.control.shared import TrialResult
     from cosurgeon.operators.base import Operator
     from cosurgeon.operators.simulated import SurgeonFactory
+    from cosurgeon.trial.log import TrialResult
 
     #: ``(SharedControlConfig) -> Policy``: a fresh agent for one trial.
     MakeAgent = Callable[[SharedControlConfig], Policy]
@@ -136,7 +136,7 @@ def _row(
         target=spec.target,
         obstacle=spec.obstacle,
         seed=seed,
-        **trial_metrics(result, dt).row(),
+        **trial_metrics(result).row(),
         agent_alone_placed=None if alone is None else int(placed(alone)),
         agent_alone_success=None if alone is None else int(success(alone)),
         log_path=log_rel,
@@ -305,7 +305,7 @@ def _run_participant(
     ``budget`` is a one-element list of trials still allowed (shared across participants); ``parent_pid`` makes a
     worker process stop when the process that started it has gone (after ``kill -9``), so that it cannot race a
     resumed run. With ``agent_alone``, every trial with an agent is followed by the agent alone from the same start
-    (in simulation, :func:`cosurgeon.control.deployed.agent_alone_trial`), stored beside it. ``robot`` is ``"sim"`` or
+    (in simulation, :func:`cosurgeon.trial.deployed.agent_alone_trial`), stored beside it. ``robot`` is ``"sim"`` or
     a ``crtk:<ARM>`` spec (:func:`cosurgeon.robots.registry.make_robot`), connected for each trial.
     """
     db_dir = db.path.parent
@@ -357,7 +357,7 @@ def _run_participant(
             )
         alone = None
         if agent_alone and spec.mode != "fc":
-            from cosurgeon.control.deployed import agent_alone_trial
+            from cosurgeon.trial.deployed import agent_alone_trial
 
             # The counterfactual: the same start without the human. Capped at 120 s: an agent alone that has not
             # placed the block by then is stuck.
@@ -458,12 +458,12 @@ def run_study(
         modes: run the test blocks of these modes only (the others stay in each participant's order, empty, so every
             trial has the seed it has in the full study); None: all.
         run_one: runs one trial, as for :func:`run_person`; default
-            :func:`cosurgeon.control.shared.run_trial`. Picklable when the participants run in parallel.
+            :func:`cosurgeon.trial.loop.run_trial`. Picklable when the participants run in parallel.
     """
     from rich.progress import Progress
 
-    from cosurgeon.control.shared import run_trial
     from cosurgeon.provenance import config_dict, package_versions
+    from cosurgeon.trial.loop import run_trial
 
     if workers < 1:
         raise ConfigError("workers must be at least 1")
@@ -622,7 +622,7 @@ def run_person(
         participant: the person's participant id (unique in the database).
         make_operator: returns the device operator for a trial (keyboard, gamepad, SpaceMouse, haptic).
         make_agent, config: as for :func:`run_study`.
-        run_one: runs one trial with the person in the loop, e.g. :func:`cosurgeon.control.teleop.teleop`;
+        run_one: runs one trial with the person in the loop, e.g. :func:`cosurgeon.trial.teleop.teleop`;
             signature ``(operator, agent, mode, target, obstacle, seed=, config=) -> TrialResult``.
         device: recorded as the participant's device.
         before_trial: called with ``(trial_index, spec)`` before each trial (e.g. to show the next condition and

@@ -29,8 +29,8 @@ __all__ = ["band_sweep", "write_band_sweep"]
 
 def _cell_job(args: tuple[float, float, list[dict[str, Any]], Callable[[Any], Any], Any, Any]) -> list[dict[str, Any]]:
     d_min, d_max, slots, make_agent, config, factory = args
-    from cosurgeon.control.shared import run_trial
     from cosurgeon.study.metrics import trial_metrics
+    from cosurgeon.trial.loop import run_trial
 
     cfg = dataclasses.replace(config, d_min=d_min, d_max=d_max)
     rows = []
@@ -39,7 +39,7 @@ def _cell_job(args: tuple[float, float, list[dict[str, Any]], Callable[[Any], An
         r = run_trial(
             factory(s["params"]), make_agent(cfg), spec.mode, spec.target, spec.obstacle, seed=s["seed"], config=cfg
         )
-        m = trial_metrics(r, cfg.control_dt)
+        m = trial_metrics(r)
         rows.append(
             {
                 "d_min": d_min,

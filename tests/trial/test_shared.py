@@ -7,10 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from cosurgeon.control.shared import SharedControlConfig, mode_law, run_trial
+from cosurgeon.control.controller import SharedControlConfig
+from cosurgeon.control.modes import mode_law
 from cosurgeon.errors import ConfigError
 from cosurgeon.experts import ScriptedExpert
 from cosurgeon.operators.base import HumanCommand, OperatorContext
+from cosurgeon.study import metrics
+from cosurgeon.trial.loop import run_trial
 
 CFG = SharedControlConfig(control_dt=0.02, time_limit=20.0)
 
@@ -56,7 +59,7 @@ def test_mode_table() -> None:
 
 def test_sup_with_a_passive_operator_is_the_agent_alone() -> None:
     r = run_trial(idle(), agent(), "sup", "far", seed=3, config=CFG)
-    assert r.placed and r.human_input == 0.0
+    assert r.placed and metrics.human_input(r) == 0.0
     assert set(r.log.authority) == {"agent"} and max(r.log.k_alpha) == 0.0
     assert r.path_generations >= 2  # the start, then the grasp (a new stage)
     assert max(r.log.D) < CFG.d_min  # the agent follows its own reference path
@@ -104,7 +107,7 @@ def test_clutch_decouples_the_hand() -> None:
     )
     assert np.abs(np.asarray(r.log.dx)).max() < 1e-9
     assert abs(r.log.tip[-1][0] + 0.05) < 5e-4
-    assert r.clutch_count == 1 and r.clutch_time == pytest.approx(0.8)
+    assert metrics.clutch_count(r) == 1 and metrics.clutch_time(r) == pytest.approx(0.8)
 
 
 def test_tremor_filter_removes_hand_tremor_in_fc() -> None:
@@ -178,7 +181,7 @@ def test_sup_operator_correction_raises_k_and_the_path_regenerates() -> None:
     assert k.max() > 0.5 and k[: int(0.9 / CFG.control_dt)].max() == 0.0
     regen = [e for e in r.events if e["kind"] == "path_regenerated" and e["reason"] == "idle"]
     assert regen and regen[0]["time"] >= 2.0 + CFG.deviation.idle_regenerate_s - CFG.control_dt
-    assert r.placed and r.human_input > 0.01
+    assert r.placed and metrics.human_input(r) > 0.01
 
 
 def test_agent_context_is_passed_to_the_operator() -> None:
@@ -199,7 +202,7 @@ def test_the_hand_over_has_hysteresis_and_does_not_chatter_on_the_near_circle() 
     """A tool that wobbles across the 20 mm circle keeps the operator in charge; beyond 30 mm the agent takes over;
     a new target (the grasp flag changes) starts from the entry radius again. Without hysteresis it chatters."""
     from cosurgeon.control.controller import SharedController
-    from cosurgeon.envs.observation import OBS_LAYOUT
+    from cosurgeon.envs.observation import OBS_LAYOUT, task_view
 
     def obs(dist: float, grasped: bool = False) -> np.ndarray:
         o = np.zeros(19, dtype=np.float32)
@@ -215,7 +218,8 @@ def test_the_hand_over_has_hysteresis_and_does_not_chatter_on_the_near_circle() 
     def laws(cfg: SharedControlConfig, dists: list[float], grasped: list[bool] | None = None) -> list[str]:
         c = SharedController("seg-a", cfg)
         flags = grasped or [False] * len(dists)
-        return [c.step(HumanCommand(), act, obs(d, g), D=0.0)[1].law for d, g in zip(dists, flags, strict=True)]
+        views = [task_view(obs(d, g)) for d, g in zip(dists, flags, strict=True)]
+        return [c.step(HumanCommand(), act, v, D=0.0)[1].law for v in views]
 
     with_h = laws(CFG, wobble + [0.031])
     assert with_h == ["agent"] + ["human"] * 7 + ["agent"]

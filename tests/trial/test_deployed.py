@@ -8,7 +8,7 @@ from click.testing import CliRunner
 
 from cosurgeon.cli.learn import _DEPLOYED_CONDITIONS
 from cosurgeon.cli.main import app as cli
-from cosurgeon.control.deployed import DEPLOYED_VARIANTS
+from cosurgeon.trial.deployed import DEPLOYED_VARIANTS
 
 
 def test_the_cli_knows_the_study_conditions() -> None:

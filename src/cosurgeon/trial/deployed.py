@@ -15,8 +15,9 @@ from typing import Any
 import numpy as np
 
 from cosurgeon.control.controller import SharedControlConfig
-from cosurgeon.control.shared import TrialResult, run_trial
 from cosurgeon.operators.base import IdleOperator
+from cosurgeon.trial.log import TrialResult, success
+from cosurgeon.trial.loop import run_trial
 
 __all__ = ["DEPLOYED_VARIANTS", "agent_alone_trial", "evaluate_deployed"]
 
@@ -61,8 +62,6 @@ def evaluate_deployed(
         One row per variant: ``placed`` (on the goal peg, failures or not), ``success`` (placed with no failure
         event, the paper's definition), ``timeouts``, the median time of the placed trials [s] and the failure kinds.
     """
-    from cosurgeon.study import metrics  # the one definition of success (pure; no study storage is touched)
-
     rows = []
     for target, obstacle in variants:
         agent = make_agent(config)
@@ -72,7 +71,7 @@ def evaluate_deployed(
         for i in range(n_starts):
             r = agent_alone_trial(agent, target, obstacle, seed * 100003 + i, config)
             placed += r.placed
-            clean += metrics.success(r)
+            clean += success(r)
             timeouts += r.status == "timeout"
             if r.placed:
                 times.append(r.completion_time)

@@ -1,7 +1,7 @@
 """Live teleoperation in the MuJoCo viewer: a person (or a scripted key sequence) at an input device.
 
 The viewer shows the endoscope camera with a heads-up text: mode, k_alpha, authority, clutch, pedal and time. The
-trial runs in real time through :func:`cosurgeon.control.shared.run_trial`. Closing the window ends the trial, which
+trial runs in real time through :func:`cosurgeon.trial.loop.run_trial`. Closing the window ends the trial, which
 is then marked ``aborted``. Needs a display: a desktop, or Xvfb for headless smoke tests.
 """
 
@@ -15,9 +15,11 @@ from pathlib import Path
 from typing import Any
 
 from cosurgeon.agents.policy import Policy
+from cosurgeon.control.controller import SharedControlConfig
 from cosurgeon.control.modes import Mode
-from cosurgeon.control.shared import SharedControlConfig, TrialResult, run_trial
 from cosurgeon.errors import CosurgeonError
+from cosurgeon.trial.log import TrialResult
+from cosurgeon.trial.loop import run_trial
 
 __all__ = ["KeyScript", "read_key_script", "teleop"]
 
@@ -63,7 +65,7 @@ def teleop(
         operator: the device operator; a :class:`~cosurgeon.operators.keyboard.KeyboardOperator` gets the viewer's
             key presses.
         agent: the agent (None in ``fc``).
-        mode, target, obstacle, seed, config: as for :func:`~cosurgeon.control.shared.run_trial`.
+        mode, target, obstacle, seed, config: as for :func:`~cosurgeon.trial.loop.run_trial`.
         key_script: timed key presses fed to a keyboard operator, for scripted runs and tests.
         screenshot: save a screenshot of the viewer window here at the end (needs ImageMagick's ``import``).
     """

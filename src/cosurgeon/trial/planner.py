@@ -105,7 +105,8 @@ class RolloutPlanner:
         from cosurgeon.envs.peg_transfer import PegTransferEnv
 
         self.config = config or DeviationConfig()
-        self.clone = PegTransferEnv(**dict(env_kwargs, time_limit=1e6))
+        kwargs: dict[str, Any] = {**env_kwargs, "time_limit": 1e6}
+        self.clone = PegTransferEnv(**kwargs)
         self.agent = agent
         self.max_steps = max(1, math.ceil(self.config.horizon_s / self.clone.control_dt - 1e-9))
         self.points: NDArray[np.float64] = np.zeros((0, 3))

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from cosurgeon.control.controller import SharedControlConfig, SharedController
-from cosurgeon.control.shared import run_shared_trial, run_trial
 from cosurgeon.errors import ConfigError
 from cosurgeon.operators.base import HumanCommand, OperatorContext
 from cosurgeon.robots.base import Robot, RobotTimeoutError, Stamped, TaskStatus, TipPose
+from cosurgeon.trial.loop import run_shared_trial, run_trial
 
 CFG = SharedControlConfig(tremor_filter="none", time_limit=2.0)
 
@@ -138,9 +138,9 @@ def test_blended_modes_need_a_planner() -> None:
 
 
 def test_the_sim_robot_runs_the_same_loop_as_run_trial() -> None:
-    from cosurgeon.control.planner import RolloutPlanner
     from cosurgeon.experts import ScriptedExpert
     from cosurgeon.robots.sim import SimRobot
+    from cosurgeon.trial.planner import RolloutPlanner
 
     cfg = SharedControlConfig(time_limit=20.0)
 
@@ -149,7 +149,7 @@ def test_the_sim_robot_runs_the_same_loop_as_run_trial() -> None:
 
     idle = Hand(lambda c: HumanCommand())
     a = run_trial(idle, agent(), "sup", "far", seed=3, config=cfg)
-    robot = SimRobot("far", "none", cfg.control_dt, cfg.max_speed, cfg.time_limit)
+    robot = SimRobot("far", "none", cfg.control_dt, cfg.max_speed)
     kw = {"target": "far", "obstacle": "none", "control_dt": cfg.control_dt, "max_speed": cfg.max_speed}
     ag = agent()
     b = run_shared_trial(robot, SharedController("sup", cfg), idle, ag, RolloutPlanner(kw, ag, cfg.deviation), seed=3)

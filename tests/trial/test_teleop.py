@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosurgeon.control.teleop import read_key_script
 from cosurgeon.errors import CosurgeonError
+from cosurgeon.trial.teleop import read_key_script
 
 needs_display = pytest.mark.skipif(
     shutil.which("Xvfb") is None or shutil.which("import") is None,
