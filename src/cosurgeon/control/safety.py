@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosurgeon.errors import ConfigError
-from cosurgeon.robots.base import TipPose
+from cosurgeon.task import TipPose
 
 __all__ = ["SafeCommand", "SafetyLimits", "bound_command"]
 

@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from cosurgeon.agents.policy import Policy
+from cosurgeon.envs.policy import Policy
 
 __all__ = ["EpisodeResult", "rollout"]
 

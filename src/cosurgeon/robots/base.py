@@ -34,19 +34,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosurgeon.errors import CosurgeonError
+from cosurgeon.task.pose import TipPose  # defined with the task frame; re-exported as the robots' pose
 
 __all__ = ["OPERATING_STATES", "OperatingState", "Robot", "RobotTimeoutError", "Stamped", "TaskStatus", "TipPose"]
 
 OperatingState = Literal["DISABLED", "ENABLED", "PAUSED", "FAULT"]
 #: The CRTK operating states (crtk_msgs/operating_state.state).
 OPERATING_STATES: tuple[str, ...] = ("DISABLED", "ENABLED", "PAUSED", "FAULT")
-
-
-class TipPose(NamedTuple):
-    """A tool-tip pose in the task frame: position (3,) [m] and yaw about z [rad]."""
-
-    position: NDArray[np.float64]
-    yaw: float
 
 
 class Stamped(NamedTuple):

@@ -5,10 +5,12 @@ Both the Gymnasium environment and the shared controller speak it, so neither ne
 - :class:`~cosurgeon.task.action.ActionCodec`: a normalised action ``[vx, vy, vz, yaw_rate, jaw]`` in [-1, 1] to
   increments in metres and radians and back, with the jaw's sign;
 - :class:`~cosurgeon.task.view.TaskView`: what one control tick knows of the task (tip, yaw, grasp, the current
-  target), built once per tick and read by the controller, with the one definition of "near the target".
+  target), built once per tick and read by the controller, with the one definition of "near the target";
+- :class:`~cosurgeon.task.pose.TipPose`: a tool-tip pose in the task frame.
 """
 
 from cosurgeon.task.action import ACTION_DIM, ActionCodec, Increment
+from cosurgeon.task.pose import TipPose
 from cosurgeon.task.view import TaskView
 
-__all__ = ["ACTION_DIM", "ActionCodec", "Increment", "TaskView"]
+__all__ = ["ACTION_DIM", "ActionCodec", "Increment", "TaskView", "TipPose"]

@@ -25,11 +25,11 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from cosurgeon.agents.policy import Policy, tell_scene
 from cosurgeon.control.controller import RobotCommand, SharedControlConfig, SharedController, TickRecord
 from cosurgeon.control.modes import Mode, as_mode
 from cosurgeon.control.safety import SafetyLimits, bound_command
 from cosurgeon.envs.observation import task_view
+from cosurgeon.envs.policy import Policy, tell_scene
 from cosurgeon.errors import ConfigError
 from cosurgeon.operators.base import HumanCommand, Operator, OperatorContext
 from cosurgeon.robots.base import Robot, RobotTimeoutError, TaskStatus

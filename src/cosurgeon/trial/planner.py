@@ -22,9 +22,9 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from cosurgeon.agents.policy import Policy
 from cosurgeon.control.deviation import DeviationConfig, Polyline
 from cosurgeon.envs.observation import OBS_LAYOUT
+from cosurgeon.envs.policy import Policy
 from cosurgeon.geometry import yaw_from_quaternion
 
 __all__ = ["PathPlanner", "PathUpkeep", "RolloutPlanner", "ThreadedPlanner", "start_options_from_observation"]

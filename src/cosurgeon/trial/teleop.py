@@ -14,9 +14,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from cosurgeon.agents.policy import Policy
 from cosurgeon.control.controller import SharedControlConfig
 from cosurgeon.control.modes import Mode
+from cosurgeon.envs.policy import Policy
 from cosurgeon.errors import CosurgeonError
 from cosurgeon.trial.log import TrialResult
 from cosurgeon.trial.loop import run_trial
