@@ -276,15 +276,21 @@ def test_every_rollout_starts_fresh_episodes() -> None:
 
 def test_the_loop_touches_no_private_attribute_of_sb3() -> None:
     import ast
+    import importlib
     import inspect
+    import pkgutil
 
     import cosurgeon.agents.gail as gail
 
-    tree = ast.parse(inspect.getsource(gail))
+    modules = [gail] + [
+        importlib.import_module(f"{gail.__name__}.{m.name}") for m in pkgutil.iter_modules(gail.__path__)
+    ]
+    assert len(modules) > 5  # the package and its modules, every one of them read
     private = sorted(
         {
-            f"{ast.unparse(n.value)}.{n.attr}"
-            for n in ast.walk(tree)
+            f"{module.__name__}: {ast.unparse(n.value)}.{n.attr}"
+            for module in modules
+            for n in ast.walk(ast.parse(inspect.getsource(module)))
             if isinstance(n, ast.Attribute)
             and n.attr.startswith("_")
             and not n.attr.startswith("__")

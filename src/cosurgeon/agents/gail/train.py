@@ -1,0 +1,226 @@
+"""The training loop: :func:`train_gail` (and :func:`train_gail_job` for worker processes), from the free functions
+of the other modules of :mod:`cosurgeon.agents.gail`."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cosurgeon.agents.gail.checkpoint import GAILPolicy, TrainingState, read_training_state, write_checkpoint
+from cosurgeon.agents.gail.config import GAILConfig
+from cosurgeon.agents.gail.discriminator import Discriminator, _vec_reward_wrapper, discriminator_step, expert_inputs
+from cosurgeon.agents.gail.lazy import torch as _torch
+from cosurgeon.agents.gail.normalizer import ObsNormalizer
+from cosurgeon.agents.gail.rollout import (
+    BehaviourCloning,
+    behaviour_cloning,
+    collect_rollout,
+    exploration_log_std,
+    learning_rate,
+    make_ppo,
+    make_vec_env,
+    set_exploration,
+    set_learning_rate,
+)
+from cosurgeon.agents.gail.starts import _start_from_obs, make_selector
+from cosurgeon.agents.policy import Policy
+from cosurgeon.agents.weights import ACTOR_JSON, actor_from_sb3, write_actor
+from cosurgeon.data.demos import Trajectory
+from cosurgeon.envs.observation import OBS_DIM
+from cosurgeon.errors import optional_imports
+
+__all__ = ["evaluate_policy", "train_gail", "train_gail_job"]
+
+
+def _demo_start(trajectories: Sequence[Trajectory]) -> dict[str, Any]:
+    return dict(trajectories[0].options) or _start_from_obs(trajectories[0].observations[0])
+
+
+def _eval_seeds(seed: int, n: int) -> list[int]:
+    return list(range(10_000 + seed * 100, 10_000 + seed * 100 + n))
+
+
+def evaluate_policy(
+    policy: Policy, env_kwargs: dict[str, Any], starts: Sequence[dict[str, Any] | None], seeds: Sequence[int]
+) -> float:
+    """Fraction of episodes that succeed from the given (options, seed) starts; with the physical obstacle, that
+    succeed without a failure event (the paper's success: "a transfer without failures")."""
+    from cosurgeon.envs.peg_transfer import PegTransferEnv
+    from cosurgeon.envs.rollout import rollout
+
+    env = PegTransferEnv(**env_kwargs)
+    clean = env.obstacle == "physical"  # at the obstacle a success counts only without a collision (the paper's)
+    ok = 0
+    for o, s in zip(starts, seeds, strict=True):
+        res = rollout(env, policy, seed=s, options=o)
+        ok += bool(res.success) and not (clean and res.failures)
+    env.close()
+    return ok / max(1, len(seeds))
+
+
+def train_gail(
+    trajectories: Sequence[Trajectory],
+    config: GAILConfig,
+    seed: int,
+    out: Path,
+    env_kwargs: dict[str, Any] | None = None,
+    resume: bool = False,
+    progress: bool = False,
+) -> GAILPolicy:
+    """Train a GAIL-family agent from demonstrations and write a checkpoint directory ``out``.
+
+    Each iteration: the start selector begins the iteration, :func:`collect_rollout` (a PPO rollout and update),
+    :func:`discriminator_step`, a few behaviour-cloning steps, the selector learns the episode outcomes; every
+    ``eval_every`` iterations the policy is evaluated, kept if best, and the checkpoint written.
+
+    Args:
+        trajectories: the expert demonstrations.
+        config: algorithm settings; ``config.variant`` selects GAIL, Random GAIL or tGAIL (:data:`SELECTORS`).
+        seed: seeds PPO, the discriminator, start selection and evaluation.
+        out: checkpoint directory (``checkpoint.json``, ``actor.json`` and ``actor.npz`` (the kept agent as plain
+            weights), ``normalizer.json``; SB3's ``policy.zip`` (the kept agent, never read to act); for resume
+            ``model.zip``, ``discriminator.pt``, ``state.json``).
+        env_kwargs: keyword arguments of ``PegTransferEnv`` (target, obstacle, ...); defaults to the demonstrations'.
+        resume: continue from the checkpoint in ``out`` if there is one.
+        progress: show a progress bar.
+
+    Raises:
+        MissingExtraError: PyTorch or Stable-Baselines3 is not installed.
+        CosurgeonError: with ``resume``, the checkpoint in ``out`` is corrupt or of another format.
+    """
+    torch = _torch()
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    with optional_imports("learn", what="GAIL training"):
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.logger import Logger
+
+    from cosurgeon.data.demos import stack
+
+    torch.set_num_threads(config.torch_threads)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    kwargs = dict(env_kwargs or {})
+    kwargs.setdefault("target", "far")
+    kwargs.setdefault("obstacle", "none")
+    train_kwargs = dict(kwargs, time_limit=config.time_limit)
+    features = config.features
+    if features == "task" and trajectories[0].observations.shape[1] > OBS_DIM:
+        features = "task-obstacle"  # version 2 demonstrations: the agent sees the obstacle
+    normalizer = ObsNormalizer.from_demos(trajectories, features)
+    selector = make_selector(trajectories, config, train_kwargs)
+    venv = make_vec_env(train_kwargs, selector, normalizer, config.n_envs, seed)
+    disc = Discriminator(normalizer.dim, 5, config.disc_hidden, config.disc_lr, seed, config.reward_form)
+    rew_env = _vec_reward_wrapper()(venv, disc, config.gamma, config.contact_penalty)
+    ppo_env = rew_env
+    if config.reward_norm:
+        with optional_imports("learn", what="GAIL training"):
+            from stable_baselines3.common.vec_env import VecNormalize
+        ppo_env = VecNormalize(rew_env, norm_obs=False, norm_reward=True, gamma=config.gamma)
+    model = make_ppo(ppo_env, config, seed)
+
+    demo_obs, demo_act = stack(trajectories)
+    demo_obs_n = normalizer(demo_obs)
+    expert_in = expert_inputs(disc, demo_obs_n, demo_act, len(trajectories))
+    rng = np.random.default_rng(seed)
+    replay: list[Any] = []
+    started = time.perf_counter()
+    saved = read_training_state(out) if resume else None
+    if saved is not None:
+        state = TrainingState.from_json(saved)
+        model = PPO.load(out / "model.zip", env=ppo_env, device="cpu")
+        disc.net.load_state_dict(torch.load(out / "discriminator.pt", weights_only=True))
+        selector.load_state_dict(saved.get("selector", {}))
+        rng = np.random.default_rng([seed, state.iteration])
+    else:
+        state = TrainingState(bc_loss=behaviour_cloning(model, demo_obs_n, demo_act, config.bc_epochs, seed))
+    bc_reg = BehaviourCloning(model, demo_obs_n, demo_act, 3e-4, seed + 1)
+    # A logger of our own: otherwise every PPO.learn call makes a fresh SB3-<time> folder in the temp directory.
+    model.set_logger(Logger(folder=None, output_formats=[]))
+
+    demo_start = [_demo_start(trajectories)]
+    eval_seeds = _eval_seeds(seed, config.eval_episodes)
+    eval_starts: list[dict[str, Any] | None] = [None] * len(eval_seeds)
+    rollout_size = config.n_envs * config.n_steps
+    iterations = math.ceil(config.total_timesteps / rollout_size)
+
+    columns = [
+        TextColumn(f"train {config.variant}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} it"),
+        TextColumn("{task.fields[status]}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+    ]
+    with Progress(*columns, disable=not progress) as bar:
+        task = bar.add_task("train", total=iterations, completed=state.iteration, status="")
+        while state.iteration < iterations:
+            set_learning_rate(model, learning_rate(config, state.iteration, iterations))
+            noise = exploration_log_std(config, state.iteration, iterations)
+            if noise is not None:
+                set_exploration(model, noise)
+            selector.begin_iteration(rng)
+            rollout = collect_rollout(model, rew_env)
+            stats = discriminator_step(disc, expert_in, rollout, config, rng, replay)
+            if config.bc_reg_steps:
+                stats["bc_reg_loss"] = bc_reg.steps(config.bc_reg_steps)
+            for start_id, success in rollout.finished:
+                selector.record(start_id, success)
+            state.iteration += 1
+            if state.iteration % config.eval_every == 0 or state.iteration == iterations:
+                agent = GAILPolicy.from_model(model, normalizer, config.variant)
+                row = {
+                    "iteration": state.iteration,
+                    "timesteps": state.iteration * rollout_size,
+                    "seconds": state.elapsed_before + time.perf_counter() - started,
+                    "success_demo_start": evaluate_policy(agent, kwargs, demo_start, [seed]),
+                    "success_random": evaluate_policy(agent, kwargs, eval_starts, eval_seeds),
+                    "train_success": rollout.success_rate,
+                    "episodes": len(rollout.finished),
+                    **stats,
+                }
+                state.curve.append(row)
+                if not config.select_best or row["success_random"] >= state.best_score:
+                    state.best_score = row["success_random"]
+                    model.save(out / "policy.zip")  # SB3's copy, for SB3 tools; acting loads the plain weights
+                    write_actor(out, agent.actor, algo=config.variant, source="policy.zip")
+                write_checkpoint(
+                    out,
+                    model=model,
+                    disc=disc,
+                    normalizer=normalizer,
+                    selector=selector,
+                    state=state,
+                    config=config,
+                    seed=seed,
+                    env_kwargs=kwargs,
+                    n_demos=len(trajectories),
+                    elapsed=state.elapsed_before + time.perf_counter() - started,
+                    final=state.iteration == iterations,
+                )
+                bar.update(task, status=f"random-start success {row['success_random']:.2f}")
+            bar.update(task, completed=state.iteration)
+    ppo_env.close()
+    if not (out / ACTOR_JSON).is_file() and (out / "policy.zip").is_file():  # a run begun before actor.npz existed
+        write_actor(
+            out, actor_from_sb3(PPO.load(out / "policy.zip", device="cpu")), algo=config.variant, source="policy.zip"
+        )
+    return GAILPolicy.load(out)
+
+
+def train_gail_job(
+    trajectories: Sequence[Trajectory], config: GAILConfig, seed: int, out: Path, env_kwargs: dict[str, Any]
+) -> float:
+    """:func:`train_gail` with ``resume=True`` and no progress bar, for a worker process (its result pickles).
+
+    Returns:
+        The kept policy's evaluation success (``best_score`` of ``checkpoint.json``).
+    """
+    train_gail(trajectories, config, seed, out, env_kwargs=env_kwargs, resume=True, progress=False)
+    return float(json.loads((Path(out) / "checkpoint.json").read_text()).get("best_score", math.nan))
