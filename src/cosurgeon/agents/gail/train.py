@@ -7,8 +7,9 @@ import json
 import math
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,6 +20,7 @@ from cosurgeon.agents.gail.lazy import torch as _torch
 from cosurgeon.agents.gail.normalizer import ObsNormalizer
 from cosurgeon.agents.gail.rollout import (
     BehaviourCloning,
+    Rollout,
     behaviour_cloning,
     collect_rollout,
     exploration_log_std,
@@ -28,12 +30,15 @@ from cosurgeon.agents.gail.rollout import (
     set_exploration,
     set_learning_rate,
 )
-from cosurgeon.agents.gail.starts import _start_from_obs, make_selector
+from cosurgeon.agents.gail.starts import StartStates, _start_from_obs, make_selector
 from cosurgeon.agents.policy import Policy
 from cosurgeon.agents.weights import ACTOR_JSON, actor_from_sb3, write_actor
 from cosurgeon.data.demos import Trajectory
 from cosurgeon.envs.observation import OBS_DIM
 from cosurgeon.errors import optional_imports
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
 
 __all__ = ["evaluate_policy", "train_gail", "train_gail_job"]
 
@@ -94,22 +99,62 @@ def train_gail(
         MissingExtraError: PyTorch or Stable-Baselines3 is not installed.
         CosurgeonError: with ``resume``, the checkpoint in ``out`` is corrupt or of another format.
     """
-    torch = _torch()
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    run = _start_run(trajectories, config, seed, Path(out), env_kwargs, resume)
+    iterations = math.ceil(config.total_timesteps / (config.n_envs * config.n_steps))
+    with _progress_bar(config.variant, progress) as bar:
+        task = bar.add_task("train", total=iterations, completed=run.state.iteration, status="")
+        while run.state.iteration < iterations:
+            rollout, stats = _iterate(run, iterations)
+            if run.state.iteration % config.eval_every == 0 or run.state.iteration == iterations:
+                success = _evaluate_and_save(run, rollout, stats, iterations)
+                bar.update(task, status=f"random-start success {success:.2f}")
+            bar.update(task, completed=run.state.iteration)
+    run.ppo_env.close()
+    _convert_old_run(run.out, config.variant)
+    return GAILPolicy.load(run.out)
 
-    with optional_imports("learn", what="GAIL training"):
-        from stable_baselines3 import PPO
-        from stable_baselines3.common.logger import Logger
 
-    from cosurgeon.data.demos import stack
+@dataclass
+class _Run:
+    """What one :func:`train_gail` run holds between iterations (built by :func:`_start_run`).
 
-    torch.set_num_threads(config.torch_threads)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    kwargs = dict(env_kwargs or {})
-    kwargs.setdefault("target", "far")
-    kwargs.setdefault("obstacle", "none")
-    train_kwargs = dict(kwargs, time_limit=config.time_limit)
+    ``rew_env``, ``ppo_env``, ``model`` and ``expert`` are SB3 and PyTorch objects, Any here (imported lazily).
+    """
+
+    config: GAILConfig
+    seed: int
+    out: Path
+    env_kwargs: dict[str, Any]
+    """``PegTransferEnv`` keyword arguments of the evaluations (and of the record); training adds its time limit."""
+    n_demos: int
+    normalizer: ObsNormalizer
+    selector: StartStates
+    disc: Discriminator
+    rew_env: Any
+    """The :class:`~cosurgeon.agents.gail.discriminator.DiscriminatorReward` wrapper the rollouts come from."""
+    ppo_env: Any
+    """What PPO trains on: ``rew_env``, or ``rew_env`` under ``VecNormalize`` (``config.reward_norm``)."""
+    model: Any
+    expert: Any
+    """The discriminator's expert batch (:func:`expert_inputs`)."""
+    bc_reg: BehaviourCloning
+    rng: np.random.Generator
+    """Start selection and discriminator minibatches."""
+    state: TrainingState
+    started: float
+    """``time.perf_counter()`` when this run (not the checkpoint) began [s]."""
+    demo_start: list[dict[str, Any]]
+    """Reset options of the demonstrations' start (the demo-start evaluation)."""
+    eval_seeds: list[int]
+    """Seeds of the random-start evaluation episodes."""
+    replay: list[Any] = field(default_factory=list)
+    """The discriminator's generator replay (:attr:`GAILConfig.disc_replay`), in memory only."""
+
+
+def _environments(
+    trajectories: Sequence[Trajectory], config: GAILConfig, seed: int, train_kwargs: dict[str, Any]
+) -> tuple[ObsNormalizer, StartStates, Discriminator, Any, Any, Any]:
+    """The input map, start selector, discriminator, reward wrapper, PPO's env and a fresh PPO model of a run."""
     features = config.features
     if features == "task" and trajectories[0].observations.shape[1] > OBS_DIM:
         features = "task-obstacle"  # version 2 demonstrations: the agent sees the obstacle
@@ -123,13 +168,36 @@ def train_gail(
         with optional_imports("learn", what="GAIL training"):
             from stable_baselines3.common.vec_env import VecNormalize
         ppo_env = VecNormalize(rew_env, norm_obs=False, norm_reward=True, gamma=config.gamma)
-    model = make_ppo(ppo_env, config, seed)
+    return normalizer, selector, disc, rew_env, ppo_env, make_ppo(ppo_env, config, seed)
 
+
+def _start_run(
+    trajectories: Sequence[Trajectory],
+    config: GAILConfig,
+    seed: int,
+    out: Path,
+    env_kwargs: dict[str, Any] | None,
+    resume: bool,
+) -> _Run:
+    """Build a run: fresh (behaviour cloning initialises the policy) or, with ``resume``, from the checkpoint."""
+    torch = _torch()
+    with optional_imports("learn", what="GAIL training"):
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.logger import Logger
+
+    from cosurgeon.data.demos import stack
+
+    torch.set_num_threads(config.torch_threads)
+    out.mkdir(parents=True, exist_ok=True)
+    kwargs = dict(env_kwargs or {})
+    kwargs.setdefault("target", "far")
+    kwargs.setdefault("obstacle", "none")
+    train_kwargs = dict(kwargs, time_limit=config.time_limit)
+    normalizer, selector, disc, rew_env, ppo_env, model = _environments(trajectories, config, seed, train_kwargs)
     demo_obs, demo_act = stack(trajectories)
     demo_obs_n = normalizer(demo_obs)
     expert_in = expert_inputs(disc, demo_obs_n, demo_act, len(trajectories))
     rng = np.random.default_rng(seed)
-    replay: list[Any] = []
     started = time.perf_counter()
     saved = read_training_state(out) if resume else None
     if saved is not None:
@@ -143,75 +211,91 @@ def train_gail(
     bc_reg = BehaviourCloning(model, demo_obs_n, demo_act, 3e-4, seed + 1)
     # A logger of our own: otherwise every PPO.learn call makes a fresh SB3-<time> folder in the temp directory.
     model.set_logger(Logger(folder=None, output_formats=[]))
+    return _Run(
+        config, seed, out, kwargs, len(trajectories), normalizer, selector, disc, rew_env, ppo_env, model,
+        expert_in, bc_reg, rng, state, started, [_demo_start(trajectories)], _eval_seeds(seed, config.eval_episodes),
+    )  # fmt: skip
 
-    demo_start = [_demo_start(trajectories)]
-    eval_seeds = _eval_seeds(seed, config.eval_episodes)
-    eval_starts: list[dict[str, Any] | None] = [None] * len(eval_seeds)
-    rollout_size = config.n_envs * config.n_steps
-    iterations = math.ceil(config.total_timesteps / rollout_size)
+
+def _iterate(run: _Run, iterations: int) -> tuple[Rollout, dict[str, float]]:
+    """One iteration: the schedules, a PPO rollout and update, the discriminator update, behaviour-cloning steps;
+    the selector learns the episode outcomes. Returns the rollout and the update statistics."""
+    config, model, state = run.config, run.model, run.state
+    set_learning_rate(model, learning_rate(config, state.iteration, iterations))
+    noise = exploration_log_std(config, state.iteration, iterations)
+    if noise is not None:
+        set_exploration(model, noise)
+    run.selector.begin_iteration(run.rng)
+    rollout = collect_rollout(model, run.rew_env)
+    stats = discriminator_step(run.disc, run.expert, rollout, config, run.rng, run.replay)
+    if config.bc_reg_steps:
+        stats["bc_reg_loss"] = run.bc_reg.steps(config.bc_reg_steps)
+    for start_id, success in rollout.finished:
+        run.selector.record(start_id, success)
+    state.iteration += 1
+    return rollout, stats
+
+
+def _evaluate_and_save(run: _Run, rollout: Rollout, stats: dict[str, float], iterations: int) -> float:
+    """Evaluate the policy (a row of the curve), keep it if best, write the checkpoint; returns its random-start
+    success."""
+    config, state, model, out = run.config, run.state, run.model, run.out
+    agent = GAILPolicy.from_model(model, run.normalizer, config.variant)
+    eval_starts: list[dict[str, Any] | None] = [None] * len(run.eval_seeds)
+    row = {
+        "iteration": state.iteration,
+        "timesteps": state.iteration * (config.n_envs * config.n_steps),
+        "seconds": state.elapsed_before + time.perf_counter() - run.started,
+        "success_demo_start": evaluate_policy(agent, run.env_kwargs, run.demo_start, [run.seed]),
+        "success_random": evaluate_policy(agent, run.env_kwargs, eval_starts, run.eval_seeds),
+        "train_success": rollout.success_rate,
+        "episodes": len(rollout.finished),
+        **stats,
+    }
+    state.curve.append(row)
+    if not config.select_best or row["success_random"] >= state.best_score:
+        state.best_score = row["success_random"]
+        model.save(out / "policy.zip")  # SB3's copy, for SB3 tools; acting loads the plain weights
+        write_actor(out, agent.actor, algo=config.variant, source="policy.zip")
+    write_checkpoint(
+        out,
+        model=model,
+        disc=run.disc,
+        normalizer=run.normalizer,
+        selector=run.selector,
+        state=state,
+        config=config,
+        seed=run.seed,
+        env_kwargs=run.env_kwargs,
+        n_demos=run.n_demos,
+        elapsed=state.elapsed_before + time.perf_counter() - run.started,
+        final=state.iteration == iterations,
+    )
+    return row["success_random"]
+
+
+def _progress_bar(variant: str, progress: bool) -> Progress:
+    """The training progress bar (hidden unless ``progress``)."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     columns = [
-        TextColumn(f"train {config.variant}"),
+        TextColumn(f"train {variant}"),
         BarColumn(),
         TextColumn("{task.completed}/{task.total} it"),
         TextColumn("{task.fields[status]}"),
         TimeElapsedColumn(),
         TimeRemainingColumn(),
     ]
-    with Progress(*columns, disable=not progress) as bar:
-        task = bar.add_task("train", total=iterations, completed=state.iteration, status="")
-        while state.iteration < iterations:
-            set_learning_rate(model, learning_rate(config, state.iteration, iterations))
-            noise = exploration_log_std(config, state.iteration, iterations)
-            if noise is not None:
-                set_exploration(model, noise)
-            selector.begin_iteration(rng)
-            rollout = collect_rollout(model, rew_env)
-            stats = discriminator_step(disc, expert_in, rollout, config, rng, replay)
-            if config.bc_reg_steps:
-                stats["bc_reg_loss"] = bc_reg.steps(config.bc_reg_steps)
-            for start_id, success in rollout.finished:
-                selector.record(start_id, success)
-            state.iteration += 1
-            if state.iteration % config.eval_every == 0 or state.iteration == iterations:
-                agent = GAILPolicy.from_model(model, normalizer, config.variant)
-                row = {
-                    "iteration": state.iteration,
-                    "timesteps": state.iteration * rollout_size,
-                    "seconds": state.elapsed_before + time.perf_counter() - started,
-                    "success_demo_start": evaluate_policy(agent, kwargs, demo_start, [seed]),
-                    "success_random": evaluate_policy(agent, kwargs, eval_starts, eval_seeds),
-                    "train_success": rollout.success_rate,
-                    "episodes": len(rollout.finished),
-                    **stats,
-                }
-                state.curve.append(row)
-                if not config.select_best or row["success_random"] >= state.best_score:
-                    state.best_score = row["success_random"]
-                    model.save(out / "policy.zip")  # SB3's copy, for SB3 tools; acting loads the plain weights
-                    write_actor(out, agent.actor, algo=config.variant, source="policy.zip")
-                write_checkpoint(
-                    out,
-                    model=model,
-                    disc=disc,
-                    normalizer=normalizer,
-                    selector=selector,
-                    state=state,
-                    config=config,
-                    seed=seed,
-                    env_kwargs=kwargs,
-                    n_demos=len(trajectories),
-                    elapsed=state.elapsed_before + time.perf_counter() - started,
-                    final=state.iteration == iterations,
-                )
-                bar.update(task, status=f"random-start success {row['success_random']:.2f}")
-            bar.update(task, completed=state.iteration)
-    ppo_env.close()
-    if not (out / ACTOR_JSON).is_file() and (out / "policy.zip").is_file():  # a run begun before actor.npz existed
-        write_actor(
-            out, actor_from_sb3(PPO.load(out / "policy.zip", device="cpu")), algo=config.variant, source="policy.zip"
-        )
-    return GAILPolicy.load(out)
+    return Progress(*columns, disable=not progress)
+
+
+def _convert_old_run(out: Path, variant: str) -> None:
+    """A run begun before ``actor.npz`` existed: write the plain weights of its kept ``policy.zip``."""
+    if not (out / ACTOR_JSON).is_file() and (out / "policy.zip").is_file():
+        with optional_imports("learn", what="GAIL training"):
+            from stable_baselines3 import PPO
+
+        write_actor(out, actor_from_sb3(PPO.load(out / "policy.zip", device="cpu")), algo=variant, source="policy.zip")
 
 
 def train_gail_job(
