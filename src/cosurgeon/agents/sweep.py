@@ -255,23 +255,101 @@ def run_sweep(
     """
     import functools
 
-    from cosurgeon.agents.evaluation import generalization_starts, plot_training_bands
-    from cosurgeon.data.demos import demos_env_kwargs, load_demos
     from cosurgeon.provenance import run_record, write_json
 
-    if not variants or not seeds:
-        raise ConfigError("a sweep needs at least one learner and one seed")
-    names = [v.name for v in variants]
-    if len(set(names)) != len(names):
-        raise ConfigError(f"the sweep has the same variant twice: {', '.join(names)}")
+    names = _check_variants(variants, seeds)
     out = Path(out).resolve()
+    trajs, env_kwargs, starts = _inputs(demos_path, n_starts, start_seed)
+    t_start = time.perf_counter()
+    results, todo = _plan_runs(out, variants, seeds, n_starts, start_seed)
+    say(
+        f"sweep: {len(variants)} variant(s) x {len(seeds)} seed(s) = {len(variants) * len(seeds)} runs, "
+        f"{len(results)} done, {len(todo)} to run on the {backend.name} backend; {n_starts} starts each"
+    )
+
+    if todo:
+        backend.map(
+            functools.partial(_run_one, _Shared(trajs, env_kwargs, starts)),
+            todo,
+            on_result=functools.partial(_keep, todo, results, start_seed, say),
+            desc="sweep",
+            label=lambda i, it: f"{it[0].name} seed {it[1]}",
+        )
+    table, curves, core_seconds = _table(variants, seeds, results, n_starts)
+    figures = _figures(table, curves, results, starts, trajs, env_kwargs, out)
+    record = run_record(
+        "sweep",
+        {
+            "demos": str(demos_path),
+            "variants": names,
+            "seeds": list(seeds),
+            "n_starts": n_starts,
+            "start_seed": start_seed,
+            "quick": quick,
+            "env": env_kwargs,
+            "backend": backend.describe(),
+        },
+        start_seed,
+        learners=table,
+        core_hours=core_seconds / 3600.0,
+        wall_seconds=time.perf_counter() - t_start,
+        figures=figures,
+    )
+    write_json(out / "sweep.json", record)
+    return record
+
+
+def _inputs(
+    demos_path: Path, n_starts: int, start_seed: int
+) -> tuple[list[Trajectory], dict[str, Any], list[dict[str, Any]]]:
+    """The demonstrations, their env keyword arguments (target, obstacle) and the generalisation starts."""
+    from cosurgeon.agents.evaluation import generalization_starts
+    from cosurgeon.data.demos import demos_env_kwargs, load_demos
+
     trajs = load_demos(demos_path)
     env_kwargs = demos_env_kwargs(demos_path)
     starts = generalization_starts(
         n_starts, start_seed, env_kwargs["target"], env_kwargs["obstacle"], env_kwargs.get("obstacle_poses", "fixed")
     )
-    t_start = time.perf_counter()
+    return trajs, env_kwargs, starts
 
+
+def _keep(
+    todo: Sequence[tuple[SweepVariant, int, str]],
+    results: dict[tuple[str, int], dict[str, Any]],
+    start_seed: int,
+    say: Callable[[str], None],
+    i: int,
+    res: dict[str, Any],
+) -> None:
+    """A finished run ``todo[i]``: write its ``result.json``, add it to ``results``, say its line."""
+    from cosurgeon.provenance import write_json
+
+    _, s, run_dir = todo[i]
+    res = {**res, "start_seed": start_seed}
+    write_json(Path(run_dir) / "result.json", res)
+    results[(res["variant"], s)] = res
+    say(_run_line(res, s))
+
+
+def _check_variants(variants: Sequence[SweepVariant], seeds: Sequence[int]) -> list[str]:
+    """The variants' names; ConfigError when there is no variant or seed, or a variant twice."""
+    if not variants or not seeds:
+        raise ConfigError("a sweep needs at least one learner and one seed")
+    names = [v.name for v in variants]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"the sweep has the same variant twice: {', '.join(names)}")
+    return names
+
+
+def _plan_runs(
+    out: Path, variants: Sequence[SweepVariant], seeds: Sequence[int], n_starts: int, start_seed: int
+) -> tuple[dict[tuple[str, int], dict[str, Any]], list[tuple[SweepVariant, int, str]]]:
+    """The results already in ``out`` (by (variant name, seed)) and the work items of the runs still to do.
+
+    Raises:
+        ConfigError: a finished run of the same variant and seed has other settings.
+    """
     results: dict[tuple[str, int], dict[str, Any]] = {}
     todo: list[tuple[SweepVariant, int, str]] = []
     for v in variants:
@@ -292,37 +370,32 @@ def run_sweep(
                 results[(v.name, s)] = old
             else:
                 todo.append((v, s, str(run_dir)))
-    say(
-        f"sweep: {len(variants)} variant(s) x {len(seeds)} seed(s) = {len(variants) * len(seeds)} runs, "
-        f"{len(results)} done, {len(todo)} to run on the {backend.name} backend; {n_starts} starts each"
-    )
+    return results, todo
 
-    def keep(i: int, res: dict[str, Any]) -> None:
-        _, s, run_dir = todo[i]
-        res = {**res, "start_seed": start_seed}
-        write_json(Path(run_dir) / "result.json", res)
-        results[(res["variant"], s)] = res
-        during = ""
-        if res["best_success_random"] is not None and res["final_success_random"] is not None:
-            during = (
-                f"; random-start success in training: kept policy {res['best_success_random']:.2f}, last "
-                f"{res['final_success_random']:.2f}"
-            )
-        trained = f"trained in {res['train_seconds']:.0f} s"
-        clean = ""
-        if res.get("clean_successes", res["successes"]) != res["successes"]:
-            clean = f", {res['clean_successes']} without a failure"
-        say(f"{res['variant']} seed {s}: {res['successes']}/{res['n']} starts{clean} ({trained}{during})")
 
-    if todo:
-        backend.map(
-            functools.partial(_run_one, _Shared(trajs, env_kwargs, starts)),
-            todo,
-            on_result=keep,
-            desc="sweep",
-            label=lambda i, it: f"{it[0].name} seed {it[1]}",
+def _run_line(res: dict[str, Any], seed: int) -> str:
+    """The progress line of a finished run."""
+    during = ""
+    if res["best_success_random"] is not None and res["final_success_random"] is not None:
+        during = (
+            f"; random-start success in training: kept policy {res['best_success_random']:.2f}, last "
+            f"{res['final_success_random']:.2f}"
         )
+    trained = f"trained in {res['train_seconds']:.0f} s"
+    clean = ""
+    if res.get("clean_successes", res["successes"]) != res["successes"]:
+        clean = f", {res['clean_successes']} without a failure"
+    return f"{res['variant']} seed {seed}: {res['successes']}/{res['n']} starts{clean} ({trained}{during})"
 
+
+def _table(
+    variants: Sequence[SweepVariant],
+    seeds: Sequence[int],
+    results: dict[tuple[str, int], dict[str, Any]],
+    n_starts: int,
+) -> tuple[dict[str, Any], dict[str, list[list[dict[str, Any]]]], float]:
+    """Per variant its row of ``sweep.json``; the training curves of the variants that have them; the core seconds
+    [s] of all runs (training plus evaluation)."""
     table: dict[str, Any] = {}
     curves: dict[str, list[list[dict[str, Any]]]] = {}
     core_seconds = 0.0
@@ -346,25 +419,21 @@ def run_sweep(
         core_seconds += sum(r["train_seconds"] + r["eval_seconds"] for r in runs)
         if any(r["curve"] for r in runs):
             curves[v.name] = [r["curve"] for r in runs]
+    return table, curves, core_seconds
+
+
+def _figures(
+    table: dict[str, Any],
+    curves: dict[str, list[list[dict[str, Any]]]],
+    results: dict[tuple[str, int], dict[str, Any]],
+    starts: Sequence[dict[str, Any]],
+    trajs: Sequence[Trajectory],
+    env_kwargs: dict[str, Any],
+    out: Path,
+) -> list[str]:
+    """Fig. 2 with seed bands (when some run has a training curve) and Fig. 4 of the median seeds; their paths."""
+    from cosurgeon.agents.evaluation import plot_training_bands
+
     figures = [str(p) for p in plot_training_bands(curves, out / "training_curves")] if curves else []
     figures += [str(p) for p in _plot_median_seeds(table, results, starts, trajs, env_kwargs, out)]
-    record = run_record(
-        "sweep",
-        {
-            "demos": str(demos_path),
-            "variants": names,
-            "seeds": list(seeds),
-            "n_starts": n_starts,
-            "start_seed": start_seed,
-            "quick": quick,
-            "env": env_kwargs,
-            "backend": backend.describe(),
-        },
-        start_seed,
-        learners=table,
-        core_hours=core_seconds / 3600.0,
-        wall_seconds=time.perf_counter() - t_start,
-        figures=figures,
-    )
-    write_json(out / "sweep.json", record)
-    return record
+    return figures
