@@ -15,10 +15,11 @@ One concept per module, bottom to top:
 - :mod:`cosurgeon.envs.grid`: the peg-transfer discretisation (an env concern): a grid over the workspace times the
   task stage (:class:`~cosurgeon.envs.grid.GridSpec`, :class:`~cosurgeon.envs.grid.PegTransferMDP`);
 - :mod:`cosurgeon.agents.maxent.config`: :class:`MaxEntIRLConfig`;
+- :mod:`cosurgeon.agents.maxent.poses`: the :class:`KeyPoses` (grasp and release) read off the demonstrations;
+- :mod:`cosurgeon.agents.maxent.checkpoint`: the checkpoint (plain JSON and ``.npz``, format
+  :data:`CHECKPOINT_FORMAT`), written from and read into the fields of a q-table agent;
 - :mod:`cosurgeon.agents.maxent.policy`: :class:`MaxEntIRLPolicy`, which executes the q-table in the continuous
-  environment, and the :class:`KeyPoses` it servos to;
-- :mod:`cosurgeon.agents.maxent.checkpoint`: its checkpoint (plain JSON and ``.npz``, format
-  :data:`CHECKPOINT_FORMAT`);
+  environment, and :func:`load_checkpoint`;
 - :mod:`cosurgeon.agents.maxent.train`: :func:`train_maxent_irl` and :func:`train_and_evaluate_maxent_irl`.
 
 Where the agent generalises depends mostly on where Q-learning starts (``MaxEntIRLConfig.q_starts``): from the
@@ -28,7 +29,7 @@ in this task only the tool pose varies between starts while the block and the go
 had them.
 """
 
-from cosurgeon.agents.maxent.checkpoint import CHECKPOINT_FORMAT, load_checkpoint, save_checkpoint
+from cosurgeon.agents.maxent.checkpoint import CHECKPOINT_FORMAT, save_checkpoint
 from cosurgeon.agents.maxent.config import MaxEntIRLConfig
 from cosurgeon.agents.maxent.mdp import (
     IRLStep,
@@ -41,7 +42,7 @@ from cosurgeon.agents.maxent.mdp import (
     pad_states,
     state_visitation_frequencies,
 )
-from cosurgeon.agents.maxent.policy import KeyPoses, MaxEntIRLPolicy
+from cosurgeon.agents.maxent.policy import KeyPoses, MaxEntIRLPolicy, load_checkpoint
 from cosurgeon.agents.maxent.qlearning import epsilon_greedy_q_learning
 from cosurgeon.agents.maxent.train import MaxEntIRLRun, key_poses, train_and_evaluate_maxent_irl, train_maxent_irl
 from cosurgeon.envs.grid import ACTIONS, GridSpec, PegTransferMDP

@@ -13,17 +13,20 @@ from __future__ import annotations
 import dataclasses
 import json
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import Protocol, TypeVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 from cosurgeon.agents.maxent.config import MaxEntIRLConfig
-from cosurgeon.agents.maxent.policy import KeyPoses, MaxEntIRLPolicy
+from cosurgeon.agents.maxent.poses import KeyPoses
 from cosurgeon.envs.grid import ACTIONS, GridSpec, PegTransferMDP
 from cosurgeon.errors import ConfigError
 from cosurgeon.provenance import run_record, write_json
 
-__all__ = ["CHECKPOINT_FORMAT", "load_checkpoint", "save_checkpoint"]
+__all__ = ["CHECKPOINT_FORMAT", "QTableAgent", "read_checkpoint", "save_checkpoint"]
 
 #: Version tag of the checkpoint written by :func:`save_checkpoint` (``format`` in ``checkpoint.json``).
 CHECKPOINT_FORMAT = "cosurgeon.maxent-irl/1"
@@ -31,7 +34,30 @@ _JSON, _NPZ = "checkpoint.json", "policy.npz"
 _FIX = "retrain with `cosurgeon train maxent-irl` or point to a directory that holds a MaxEnt IRL checkpoint"
 
 
-def save_checkpoint(policy: MaxEntIRLPolicy, directory: str | Path) -> Path:
+class QTableAgent(Protocol):
+    """What a checkpoint holds: the fields of :class:`~cosurgeon.agents.maxent.policy.MaxEntIRLPolicy` that
+    :func:`save_checkpoint` writes and :func:`read_checkpoint` builds an agent from (this module does not import the
+    policy, which imports it)."""
+
+    mdp: PegTransferMDP
+    q_table: NDArray[np.float64]
+    """(S, A) q-table."""
+    theta: NDArray[np.float64]
+    """(K,) reward weights."""
+    key_poses: KeyPoses
+    config: MaxEntIRLConfig
+    seed: int | None
+    curve: list[dict[str, float]]
+    train_time_s: float | None
+    """Training time [s]."""
+    horizon: int | None
+    n_demos: int | None
+
+
+AgentT = TypeVar("AgentT", bound=QTableAgent)
+
+
+def save_checkpoint(policy: QTableAgent, directory: str | Path) -> Path:
     """Write ``checkpoint.json`` (provenance, config, training curve) and ``policy.npz`` (q-table, reward, grid).
 
     Returns:
@@ -73,8 +99,10 @@ def save_checkpoint(policy: MaxEntIRLPolicy, directory: str | Path) -> Path:
     return out
 
 
-def load_checkpoint(directory: str | Path) -> MaxEntIRLPolicy:
-    """Restore a policy written by :func:`save_checkpoint`.
+def read_checkpoint(directory: str | Path, agent: Callable[..., AgentT]) -> AgentT:
+    """Restore an agent written by :func:`save_checkpoint`: ``agent`` (the class
+    :class:`~cosurgeon.agents.maxent.policy.MaxEntIRLPolicy`) is called with the fields of :class:`QTableAgent`
+    (``mdp, q_table, theta, key_poses, config`` and the rest by keyword).
 
     Raises:
         ConfigError: ``checkpoint.json`` or ``policy.npz`` is missing, unreadable, of another format or inconsistent
@@ -109,7 +137,7 @@ def load_checkpoint(directory: str | Path) -> MaxEntIRLPolicy:
                 float(z["release_height"]),
             )
             q, theta = np.array(z["q_table"]), np.array(z["theta"])
-        return MaxEntIRLPolicy(
+        return agent(
             mdp,
             q,
             theta,

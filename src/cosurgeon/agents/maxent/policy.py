@@ -15,13 +15,15 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from cosurgeon.agents.maxent.checkpoint import read_checkpoint, save_checkpoint
 from cosurgeon.agents.maxent.config import MaxEntIRLConfig
+from cosurgeon.agents.maxent.poses import KeyPoses
 from cosurgeon.envs.grid import ACTIONS, CLOSE, MOVES, OPEN, PegTransferMDP
 from cosurgeon.envs.observation import OBS_LAYOUT
 from cosurgeon.errors import ConfigError
 from cosurgeon.geometry import nearest_equivalent_angle, yaw_from_quaternion
 
-__all__ = ["KeyPoses", "MaxEntIRLPolicy"]
+__all__ = ["KeyPoses", "MaxEntIRLPolicy", "load_checkpoint"]
 
 
 def _norm(v: NDArray[np.float64]) -> float:
@@ -29,24 +31,6 @@ def _norm(v: NDArray[np.float64]) -> float:
     if v.dtype == np.float64 and v.ndim == 1:
         return math.sqrt(v.dot(v))
     return float(np.linalg.norm(v))
-
-
-@dataclass(frozen=True)
-class KeyPoses:
-    """Where the demonstrations grasp and release, read off their observations.
-
-    The cells of these poses are where the transition model lets ``close`` grasp and ``open`` place. The offsets set
-    the sub-cell servo targets of :class:`MaxEntIRLPolicy`, relative to the live observation.
-    """
-
-    grasp_tip: tuple[float, float, float]
-    """Mean tool-tip position at the grasp [m]."""
-    release_tip: tuple[float, float, float]
-    """Mean tool-tip position at the release [m]."""
-    grasp_offset: tuple[float, float, float]
-    """Mean tip minus grasp-tab position at the grasp [m] (the jaw tips go below the tab centre)."""
-    release_height: float
-    """Mean tip height above the goal peg's top at the release [m]; the peg is then inside the hole."""
 
 
 @dataclass(eq=False)
@@ -174,17 +158,24 @@ class MaxEntIRLPolicy:
     # ------------------------------------------------------------- checkpoints
     def save(self, directory: str | Path) -> Path:
         """Write the checkpoint (:func:`~cosurgeon.agents.maxent.checkpoint.save_checkpoint`); returns the directory."""
-        from cosurgeon.agents.maxent.checkpoint import save_checkpoint
-
         return save_checkpoint(self, directory)
 
     @classmethod
     def load(cls, directory: str | Path) -> MaxEntIRLPolicy:
-        """Restore a policy written by :meth:`save` (:func:`~cosurgeon.agents.maxent.checkpoint.load_checkpoint`).
+        """Restore a policy written by :meth:`save` (:func:`~cosurgeon.agents.maxent.checkpoint.read_checkpoint`).
 
         Raises:
             ConfigError: ``checkpoint.json`` or ``policy.npz`` is missing, unreadable or inconsistent.
         """
-        from cosurgeon.agents.maxent.checkpoint import load_checkpoint
+        return read_checkpoint(directory, cls)
 
-        return load_checkpoint(directory)
+
+def load_checkpoint(directory: str | Path) -> MaxEntIRLPolicy:
+    """Restore a policy written by :func:`~cosurgeon.agents.maxent.checkpoint.save_checkpoint` (as
+    :meth:`MaxEntIRLPolicy.load`).
+
+    Raises:
+        ConfigError: ``checkpoint.json`` or ``policy.npz`` is missing, unreadable, of another format or inconsistent
+            (one line that names the file and how to fix it).
+    """
+    return read_checkpoint(directory, MaxEntIRLPolicy)

@@ -59,16 +59,7 @@ def epsilon_greedy_q_learning(
     r = np.asarray(reward, dtype=np.float64)
     if r.shape != (S,):
         raise ConfigError(f"reward must have shape ({S},), got {r.shape}")
-    C = sparse.csr_array(M)
-    C.eliminate_zeros()
-    C.sort_indices()
-    indptr, indices = C.indptr.tolist(), C.indices.tolist()
-    cum = C.data.tolist()
-    for row in range(S * A):  # cumulative probabilities within each row, for sampling with one uniform draw
-        acc = 0.0
-        for j in range(indptr[row], indptr[row + 1]):
-            acc += cum[j]
-            cum[j] = acc
+    indptr, indices, cum = _cumulative_rows(M, S * A)
     stay = np.asarray(M[np.arange(S * A), np.repeat(np.arange(S), A)], dtype=np.float64).reshape(S, A)
     absorbing = np.all(stay >= 1.0 - 1e-12, axis=1)
     if initial is None:
@@ -105,3 +96,19 @@ def epsilon_greedy_q_learning(
             qs[a] += alpha * (rew[s] + gamma * max(q[nxt]) - qs[a])
             s = nxt
     return np.asarray(q, dtype=np.float64)
+
+
+def _cumulative_rows(M: Transitions, n_rows: int) -> tuple[list[int], list[int], list[float]]:
+    """The transition matrix ``M`` (S * A, S) as CSR lists (``indptr``, successor ``indices``) with the probabilities
+    made cumulative within each row, so that a successor is sampled with one uniform draw."""
+    C = sparse.csr_array(M)
+    C.eliminate_zeros()
+    C.sort_indices()
+    indptr, indices = C.indptr.tolist(), C.indices.tolist()
+    cum = C.data.tolist()
+    for row in range(n_rows):  # cumulative probabilities within each row, for sampling with one uniform draw
+        acc = 0.0
+        for j in range(indptr[row], indptr[row + 1]):
+            acc += cum[j]
+            cum[j] = acc
+    return indptr, indices, cum
