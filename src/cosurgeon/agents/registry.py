@@ -7,7 +7,7 @@ import importlib
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,9 +16,6 @@ from cosurgeon.agents.policy import Policy, tell_scene
 from cosurgeon.agents.weights import file_stamp
 from cosurgeon.errors import CosurgeonError
 
-if TYPE_CHECKING:
-    from cosurgeon.control.controller import SharedControlConfig
-
 __all__ = [
     "PER_TARGET",
     "PRETRAINED_DIR",
@@ -26,6 +23,7 @@ __all__ = [
     "SHIPPED",
     "GoalDispatchPolicy",
     "SceneDispatchPolicy",
+    "StepBudget",
     "goal_dispatch",
     "load_policy",
     "resolve_agent",
@@ -272,8 +270,25 @@ def _goal_of_target(target: str) -> tuple[float, ...]:
     return tuple(float(v) for v in goal)
 
 
-def shared_control_agent(spec: str, config: SharedControlConfig) -> Policy:
-    """A fresh agent for shared-control trials with ``config``.
+class StepBudget(Protocol):
+    """The shared-control loop's motion budget that an agent's step sizes are matched to; a
+    :class:`~cosurgeon.control.controller.SharedControlConfig` is one (this module does not import the controller)."""
+
+    @property
+    def max_speed(self) -> float:
+        """Top tool-tip speed [m/s]."""
+        ...
+
+    @property
+    def control_dt(self) -> float:
+        """Control period [s]."""
+        ...
+
+
+def shared_control_agent(spec: str, config: StepBudget) -> Policy:
+    """A fresh agent for shared-control trials with ``config`` (a
+    :class:`~cosurgeon.control.controller.SharedControlConfig`, or anything with its ``max_speed`` [m/s] and
+    ``control_dt`` [s]).
 
     - ``"expert"`` is the obstacle-unaware scripted expert with its step sizes matched to the shared-control period:
       it stands in for an agent trained without obstacles.
