@@ -26,7 +26,9 @@ from numpy.typing import NDArray
 from cosurgeon.errors import ConfigError, StartStateError, optional_imports
 
 if TYPE_CHECKING:
+    from cosurgeon.agents.policy import Policy
     from cosurgeon.backend import Backend
+    from cosurgeon.sim.scene import ObstaclePose
 
 __all__ = [
     "GENERALIZATION_BOX",
@@ -84,7 +86,7 @@ def generalization_starts(
 
 
 def evaluate_generalization(
-    agents: dict[str, Any],
+    agents: dict[str, Policy],
     starts: Sequence[dict[str, Any]],
     target: str = "far",
     obstacle: str = "none",
@@ -323,7 +325,7 @@ def plot_generalization(
     goal_peg: int,
     start_peg: int,
     out: Path,
-    obstacle: tuple[Any, float] | None = None,
+    obstacle: ObstaclePose | None = None,
     obstacle_half: tuple[float, float] = (0.004, 0.015),
     obstacle_label: str = "obstacle",
 ) -> list[Path]:

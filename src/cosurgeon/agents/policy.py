@@ -3,10 +3,10 @@ obstacle-aware ones."""
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 
 @runtime_checkable
@@ -33,7 +33,7 @@ class Policy(Protocol):
         ...
 
 
-def tell_scene(agent: Any, obstacle: str, pose: tuple[Any, float] | None) -> None:
+def tell_scene(agent: Policy, obstacle: str, pose: tuple[ArrayLike, float] | None) -> None:
     """Tell ``agent`` where the obstacle stands, if it asks (an obstacle-aware agent has ``set_scene``).
 
     The shared-control loop calls this once per trial, before the first ``act``: its observations are version 1

@@ -7,10 +7,10 @@ import importlib
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from cosurgeon.agents.policy import Policy, tell_scene
 from cosurgeon.agents.weights import file_stamp
@@ -174,7 +174,7 @@ class GoalDispatchPolicy:
         for a in self.agents:
             a.reset()
 
-    def set_scene(self, obstacle: str, pose: tuple[Any, float] | None) -> None:
+    def set_scene(self, obstacle: str, pose: tuple[ArrayLike, float] | None) -> None:
         """Pass the scene on to every agent (:func:`~cosurgeon.agents.policy.tell_scene`)."""
         for a in self.agents:
             tell_scene(a, obstacle, pose)
@@ -219,7 +219,7 @@ class SceneDispatchPolicy:
         for a in self.by_obstacle.values():
             a.reset()
 
-    def set_scene(self, obstacle: str, pose: tuple[Any, float] | None) -> None:
+    def set_scene(self, obstacle: str, pose: tuple[ArrayLike, float] | None) -> None:
         """Choose the agent for ``obstacle`` and pass it the scene."""
         self.current = self.by_obstacle.get(obstacle, self.default)
         tell_scene(self.current, obstacle, pose)

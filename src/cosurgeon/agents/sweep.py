@@ -36,6 +36,7 @@ import numpy as np
 from cosurgeon.errors import ConfigError
 
 if TYPE_CHECKING:
+    from cosurgeon.agents.gail import GAILConfig
     from cosurgeon.backend import Backend
     from cosurgeon.data.demos import Trajectory
 
@@ -51,7 +52,7 @@ class SweepVariant:
 
     learner: str
     """``maxent-irl``, ``gail``, ``random-gail`` or ``tgail``."""
-    config: Any = None
+    config: GAILConfig | None = None
     """Its :class:`~cosurgeon.agents.gail.GAILConfig` (None for ``maxent-irl``)."""
     overrides: tuple[tuple[str, str], ...] = field(default=())
     """The ``--set KEY=VALUE`` pairs that made ``config``, in the order given (empty: the defaults)."""
@@ -192,6 +193,7 @@ def _run_one(shared: _Shared, item: tuple[SweepVariant, int, str]) -> dict[str, 
     else:
         from cosurgeon.agents.gail import train_gail
 
+        assert variant.config is not None, variant.name  # a GAIL-family variant always has its config
         train_gail(shared.trajectories, variant.config, seed, out, env_kwargs=shared.env_kwargs, resume=True)
         meta = json.loads((out / "checkpoint.json").read_text())
         curve = list(meta.get("curve", []))

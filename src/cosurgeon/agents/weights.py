@@ -108,7 +108,8 @@ class Actor:
 
 
 def actor_from_sb3(model: Any) -> Actor:
-    """The mean path of an SB3 PPO ``MlpPolicy`` already in memory (imports PyTorch).
+    """The mean path of an SB3 PPO ``MlpPolicy`` already in memory (imports PyTorch; ``model`` is Any, as SB3 is
+    imported lazily).
 
     Raises:
         CosurgeonError: the policy has parts other than a flatten extractor, linear layers, tanh and ReLU.

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from cosurgeon.agents.gail.config import GAILConfig
 from cosurgeon.agents.gail.discriminator import Discriminator
@@ -53,7 +53,7 @@ class GAILPolicy:
         self.obs_version = normalizer.obs_version
         self._scene: NDArray[np.float32] | None = None
 
-    def set_scene(self, obstacle: str, pose: tuple[Any, float] | None) -> None:
+    def set_scene(self, obstacle: str, pose: tuple[ArrayLike, float] | None) -> None:
         """Tell an obstacle-aware agent (``obs_version == 2``) where the obstacle stands, for the version 1 (19,)
         observations of the shared-control loop and its planner; it appends them to each one. No effect otherwise.
 
@@ -65,7 +65,8 @@ class GAILPolicy:
 
     @classmethod
     def from_model(cls, model: Any, normalizer: ObsNormalizer, name: str = "gail") -> GAILPolicy:
-        """The agent of an SB3 PPO model in memory (a copy of its weights; imports PyTorch)."""
+        """The agent of an SB3 PPO model in memory (a copy of its weights; imports PyTorch). ``model`` is Any: SB3 is
+        imported lazily."""
         return cls(actor_from_sb3(model), normalizer, name)
 
     def reset(self) -> None:
@@ -224,7 +225,8 @@ def write_checkpoint(
     final: bool,
 ) -> None:
     """Write the training checkpoint: ``model.zip`` and ``discriminator.pt`` (for ``--resume``), ``normalizer.json``,
-    ``state.json`` and ``checkpoint.json`` (the run record, tagged :data:`CHECKPOINT_FORMAT`)."""
+    ``state.json`` and ``checkpoint.json`` (the run record, tagged :data:`CHECKPOINT_FORMAT`). ``model`` is the SB3
+    PPO model (Any: SB3 is imported lazily)."""
     torch = _torch()
     rollout_size = config.n_envs * config.n_steps
     model.save(out / "model.zip")

@@ -1,5 +1,9 @@
 """The adversary: :class:`Discriminator` ``D(s, a)``, its update (:func:`update_discriminator`,
-:func:`discriminator_step`) and the ``VecEnvWrapper`` that pays the generator its reward."""
+:func:`discriminator_step`) and the ``VecEnvWrapper`` that pays the generator its reward.
+
+Its input batches are PyTorch tensors, ``Any`` in the signatures here: PyTorch is imported lazily
+(:mod:`cosurgeon.agents.gail.lazy`).
+"""
 
 from __future__ import annotations
 

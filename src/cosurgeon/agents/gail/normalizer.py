@@ -79,5 +79,5 @@ class NormalizeObs(gym.ObservationWrapper):
         self.normalizer = normalizer
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (normalizer.dim,), np.float32)
 
-    def observation(self, observation: Any) -> NDArray[np.float32]:
+    def observation(self, observation: NDArray[np.floating]) -> NDArray[np.float32]:
         return self.normalizer(observation)

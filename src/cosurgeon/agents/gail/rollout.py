@@ -1,5 +1,8 @@
 """The generator: SB3's PPO (unmodified) on the training environments, one rollout-and-update at a time
-(:func:`collect_rollout`), its per-iteration schedules (learning rate, exploration noise) and behaviour cloning."""
+(:func:`collect_rollout`), its per-iteration schedules (learning rate, exploration noise) and behaviour cloning.
+
+The SB3 model and vectorised environments are ``Any`` in the signatures here: SB3 is imported lazily.
+"""
 
 from __future__ import annotations
 

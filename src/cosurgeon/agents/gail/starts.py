@@ -8,7 +8,7 @@ import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -17,6 +17,9 @@ from numpy.typing import NDArray
 from cosurgeon.agents.gail.config import GAILConfig
 from cosurgeon.data.demos import Trajectory
 from cosurgeon.envs.observation import OBS_DIM, OBS_LAYOUT
+
+if TYPE_CHECKING:
+    from cosurgeon.sim.scene import SceneLayout
 
 __all__ = [
     "SELECTORS",
@@ -239,7 +242,7 @@ SELECTORS: dict[str, Callable[[SelectorContext], StartStates]] = {
 }
 
 
-def tgail_obstacle_poses(layout: Any, n: int) -> list[list[float]]:
+def tgail_obstacle_poses(layout: SceneLayout, n: int) -> list[list[float]]:
     """``n`` obstacle poses ``[x, y, yaw]`` [m, m, rad] for tGAIL's grid: the nominal pose, then the corners of
     :data:`~cosurgeon.sim.scene.OBSTACLE_POSE_RANGE` (along, across, yaw each at plus or minus its half range) in a
     fixed order, opposite corners first."""

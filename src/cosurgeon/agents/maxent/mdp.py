@@ -70,6 +70,8 @@ class IRLStep(NamedTuple):
 def as_transition_matrix(P: Transitions) -> tuple[Any, int, int]:
     """``P`` as a matrix ``(S * A, S)`` (dense or CSR) with the number of states ``S`` and actions ``A``.
 
+    The matrix is Any: SciPy has no type stubs here (see pyproject.toml), and callers branch on ``sparse.issparse``.
+
     Raises:
         ConfigError: a malformed shape, a negative probability or a row ``P[s, a, :]`` that does not sum to 1.
     """

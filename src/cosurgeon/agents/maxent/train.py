@@ -157,7 +157,7 @@ class MaxEntIRLRun:
 
 
 def train_and_evaluate_maxent_irl(
-    trajectories: Sequence[Any],
+    trajectories: Sequence[Demonstration],
     out: str | Path,
     seed: int = 0,
     config: MaxEntIRLConfig | None = None,
@@ -170,8 +170,8 @@ def train_and_evaluate_maxent_irl(
     ``PegTransferEnv(**env_kwargs)``, as ``cosurgeon train maxent-irl`` reports it.
 
     Args:
-        trajectories: the demonstrations (:class:`~cosurgeon.data.demos.Trajectory`: observations, actions and the
-            reset ``options`` they started from).
+        trajectories: the demonstrations (:class:`Demonstration`, e.g. :class:`~cosurgeon.data.demos.Trajectory`, whose
+            reset ``options`` the evaluation episode starts from).
         out: checkpoint directory.
         seed: seeds Q-learning and the evaluation episode.
         config: hyper-parameters (default :class:`MaxEntIRLConfig`).
