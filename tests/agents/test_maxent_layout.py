@@ -73,3 +73,15 @@ def test_a_checkpoint_of_another_format_is_refused_in_one_line(tmp_path: Path, d
     with pytest.raises(ConfigError, match=r"format 'cosurgeon\.maxent-irl/9' is not .*retrain") as err:
         MaxEntIRLPolicy.load(run.checkpoint)
     assert "\n" not in str(err.value)
+
+
+def test_the_checkpoint_does_not_import_the_policy() -> None:
+    """The policy reads and writes its checkpoint; the checkpoint module knows only the fields (no import cycle)."""
+    import ast
+    import inspect
+
+    from cosurgeon.agents.maxent import checkpoint
+
+    imported = {n.module for n in ast.walk(ast.parse(inspect.getsource(checkpoint))) if isinstance(n, ast.ImportFrom)}
+    assert "cosurgeon.agents.maxent.policy" not in imported, imported
+    assert maxent.load_checkpoint.__module__ == "cosurgeon.agents.maxent.policy"

@@ -137,3 +137,22 @@ def test_shared_control_agent_per_spec() -> None:
     assert isinstance(expert, ScriptedExpert) and expert.obstacle == "none"
     assert expert.max_step == pytest.approx(cfg.max_speed * cfg.control_dt)
     assert expert.max_yaw_step == pytest.approx(math.pi / 2 * cfg.control_dt)
+
+
+def test_the_registry_does_not_import_the_controller() -> None:
+    """shared_control_agent reads a StepBudget (max_speed, control_dt): agents/ stays below control/."""
+    import ast
+    import inspect
+
+    from cosurgeon.agents import registry
+
+    imported = {
+        n.module if isinstance(n, ast.ImportFrom) else a.name
+        for n in ast.walk(ast.parse(inspect.getsource(registry)))
+        if isinstance(n, ast.Import | ast.ImportFrom)
+        for a in n.names
+    }
+    assert not {m for m in imported if m and m.startswith("cosurgeon.control")}, imported
+    expert = shared_control_agent("expert", SharedControlConfig(max_speed=0.04, control_dt=0.05))
+    assert isinstance(expert, ScriptedExpert)
+    assert expert.max_step == 0.04 * 0.05 and expert.max_yaw_step == math.pi / 2 * 0.05
