@@ -7,17 +7,14 @@ import importlib
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from cosurgeon.agents.policy import Policy, tell_scene
 from cosurgeon.agents.weights import file_stamp
 from cosurgeon.errors import CosurgeonError
-
-if TYPE_CHECKING:
-    from cosurgeon.control.controller import SharedControlConfig
 
 __all__ = [
     "PER_TARGET",
@@ -26,6 +23,7 @@ __all__ = [
     "SHIPPED",
     "GoalDispatchPolicy",
     "SceneDispatchPolicy",
+    "StepBudget",
     "goal_dispatch",
     "load_policy",
     "resolve_agent",
@@ -176,7 +174,7 @@ class GoalDispatchPolicy:
         for a in self.agents:
             a.reset()
 
-    def set_scene(self, obstacle: str, pose: tuple[Any, float] | None) -> None:
+    def set_scene(self, obstacle: str, pose: tuple[ArrayLike, float] | None) -> None:
         """Pass the scene on to every agent (:func:`~cosurgeon.agents.policy.tell_scene`)."""
         for a in self.agents:
             tell_scene(a, obstacle, pose)
@@ -221,7 +219,7 @@ class SceneDispatchPolicy:
         for a in self.by_obstacle.values():
             a.reset()
 
-    def set_scene(self, obstacle: str, pose: tuple[Any, float] | None) -> None:
+    def set_scene(self, obstacle: str, pose: tuple[ArrayLike, float] | None) -> None:
         """Choose the agent for ``obstacle`` and pass it the scene."""
         self.current = self.by_obstacle.get(obstacle, self.default)
         tell_scene(self.current, obstacle, pose)
@@ -272,8 +270,25 @@ def _goal_of_target(target: str) -> tuple[float, ...]:
     return tuple(float(v) for v in goal)
 
 
-def shared_control_agent(spec: str, config: SharedControlConfig) -> Policy:
-    """A fresh agent for shared-control trials with ``config``.
+class StepBudget(Protocol):
+    """The shared-control loop's motion budget that an agent's step sizes are matched to; a
+    :class:`~cosurgeon.control.controller.SharedControlConfig` is one (this module does not import the controller)."""
+
+    @property
+    def max_speed(self) -> float:
+        """Top tool-tip speed [m/s]."""
+        ...
+
+    @property
+    def control_dt(self) -> float:
+        """Control period [s]."""
+        ...
+
+
+def shared_control_agent(spec: str, config: StepBudget) -> Policy:
+    """A fresh agent for shared-control trials with ``config`` (a
+    :class:`~cosurgeon.control.controller.SharedControlConfig`, or anything with its ``max_speed`` [m/s] and
+    ``control_dt`` [s]).
 
     - ``"expert"`` is the obstacle-unaware scripted expert with its step sizes matched to the shared-control period:
       it stands in for an agent trained without obstacles.
