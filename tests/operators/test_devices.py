@@ -240,3 +240,46 @@ def test_haptic_missing_bindings_raise_at_connect(monkeypatch: pytest.MonkeyPatc
     _block(monkeypatch, "forcedimension_core", "forcedimension_core.dhd", "forcedimension", "forcedimension.dhd")
     with pytest.raises(MissingExtraError, match=r"cosurgeon\[haptic\]"):
         HapticOperator().connect()
+
+
+# ------------------------------------------------------------------ lifecycle (shared by the adapters)
+
+
+class ClosablePad(FakePad):
+    def __init__(self) -> None:
+        super().__init__()
+        self.closed = 0
+
+    def close(self) -> None:
+        self.closed += 1
+
+
+def test_injected_backend_is_never_closed() -> None:
+    pad = ClosablePad()
+    with GamepadOperator(backend=pad) as op:
+        assert op.read(ctx()).valid
+    assert pad.closed == 0
+    assert op.read(ctx()).valid  # still the injected backend
+
+
+def test_opened_backend_is_closed_once_by_the_context_manager(monkeypatch: pytest.MonkeyPatch) -> None:
+    pad = ClosablePad()
+    monkeypatch.setattr(GamepadOperator, "_open", lambda self: pad)
+    op = GamepadOperator()
+    assert_invalid(op.read(ctx()))  # not connected yet
+    with op:
+        assert op.read(ctx()).valid
+        op.connect()  # already open: opens nothing more
+    assert pad.closed == 1
+    assert_invalid(op.read(ctx()))  # disconnected
+    op.disconnect()  # idempotent
+    assert pad.closed == 1
+
+
+def test_haptic_connect_forgets_the_last_position() -> None:
+    dev = SimpleNamespace(position=lambda: (0.0, 0.0, 0.0), gripper_angle=lambda: 1.0, button=lambda i: False)
+    op = HapticOperator(backend=dev)
+    op.read(ctx())
+    dev.position = lambda: (0.01, 0.0, 0.0)
+    op.connect()  # an injected backend: nothing opened, but the next reading gives no motion
+    assert not np.any(op.read(ctx()).dpos)

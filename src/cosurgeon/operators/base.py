@@ -12,12 +12,12 @@ layer then holds the tool and logs an event.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Protocol, Self, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["HumanCommand", "IdleOperator", "Operator", "OperatorContext"]
+__all__ = ["Connectable", "HumanCommand", "IdleOperator", "Operator", "OperatorContext"]
 
 
 @dataclass(frozen=True)
@@ -90,16 +90,29 @@ class Operator(Protocol):
         ...
 
 
-class IdleOperator:
-    """An operator whose hand never moves: no motion, jaws open, no pedals. With it, SUP is the agent alone in the
-    shared-control loop (its rate, speed cap and arbitration), which is how an agent is evaluated where it is
-    deployed."""
+class Connectable:
+    """The ``connect()`` / ``disconnect()`` pair of an operator, usable as a context manager (``with op: ...``
+    connects, and disconnects on the way out). Here both do nothing, as for a software operator with no device to
+    open; a device overrides them (:class:`~cosurgeon.operators.device.BackendDevice`)."""
 
     def connect(self) -> None:
         """Nothing to open."""
 
     def disconnect(self) -> None:
         """Nothing to close."""
+
+    def __enter__(self) -> Self:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.disconnect()
+
+
+class IdleOperator(Connectable):
+    """An operator whose hand never moves: no motion, jaws open, no pedals. With it, SUP is the agent alone in the
+    shared-control loop (its rate, speed cap and arbitration), which is how an agent is evaluated where it is
+    deployed."""
 
     def reset(self, seed: int | None = None) -> None:
         """Nothing to reset."""

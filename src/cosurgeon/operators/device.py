@@ -6,6 +6,9 @@ Device adapters (:mod:`~cosurgeon.operators.gamepad`, :mod:`~cosurgeon.operators
 the extra to install. Each adapter also accepts an injected ``backend`` object, which is how the mapping logic is
 tested without hardware.
 
+:class:`BackendDevice` holds that backend: ``connect()`` opens one unless it was injected, ``disconnect()`` closes it
+only if ``connect()`` opened it, and the adapter is a context manager.
+
 A read that raises, or that returns a non-finite number, becomes :data:`INVALID` (``valid=False``): the control layer
 then holds the tool. ``read()`` never raises and never returns NaN.
 """
@@ -13,13 +16,16 @@ then holds the tool. ``read()`` never raises and never returns NaN.
 from __future__ import annotations
 
 import math
+from typing import Generic, Protocol, TypeVar, cast
 
 import numpy as np
 
 from cosurgeon.errors import ConfigError, CosurgeonError
-from cosurgeon.operators.base import HumanCommand
+from cosurgeon.operators.base import Connectable, HumanCommand
 
-__all__ = ["INVALID", "DeviceError", "checked_command"]
+__all__ = ["INVALID", "BackendDevice", "DeviceError", "checked_command"]
+
+B = TypeVar("B")
 
 #: The command of a device that dropped out: no motion, jaws open, no pedals, ``valid=False``.
 INVALID = HumanCommand(valid=False)
@@ -27,6 +33,40 @@ INVALID = HumanCommand(valid=False)
 
 class DeviceError(CosurgeonError, RuntimeError):
     """An input device could not be opened (not plugged in, no permission, driver missing)."""
+
+
+class _Closable(Protocol):
+    def close(self) -> None: ...
+
+
+class BackendDevice(Connectable, Generic[B]):
+    """A device adapter read through a backend object of type ``B``: injected (tests, custom drivers) or opened by
+    :meth:`connect` through :meth:`_open`; usable as a context manager.
+
+    Args:
+        backend: an already-open backend; then :meth:`connect` opens nothing and :meth:`disconnect` closes nothing.
+    """
+
+    def __init__(self, backend: B | None) -> None:
+        self._backend: B | None = backend
+        self._owned = False
+
+    def _open(self) -> B:
+        """Open the vendor device: a backend with a ``close()`` method (raises MissingExtraError or DeviceError)."""
+        raise NotImplementedError
+
+    def connect(self) -> None:
+        """Open the device (unless a backend was injected): see the adapter's :meth:`_open` for what it raises."""
+        if self._backend is None:
+            self._backend = self._open()
+            self._owned = True
+
+    def disconnect(self) -> None:
+        """Close the device if this operator opened it."""
+        if self._owned and self._backend is not None:
+            cast(_Closable, self._backend).close()
+            self._backend = None
+            self._owned = False
 
 
 def checked_command(

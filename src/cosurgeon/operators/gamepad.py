@@ -30,6 +30,7 @@ from cosurgeon.errors import require
 from cosurgeon.operators.base import HumanCommand, OperatorContext
 from cosurgeon.operators.device import (
     INVALID,
+    BackendDevice,
     DeviceError,
     checked_command,
     shape_axis,
@@ -139,7 +140,7 @@ class _PygameJoystick:
         self._js.quit()
 
 
-class GamepadOperator:
+class GamepadOperator(BackendDevice[GamepadBackend]):
     """A gamepad as an :class:`~cosurgeon.operators.base.Operator`.
 
     Args:
@@ -153,27 +154,17 @@ class GamepadOperator:
     ) -> None:
         self.mapping = mapping or GamepadMap()
         self.index = int(index)
-        self._backend: Any = backend
-        self._owned = False
+        super().__init__(backend)
 
-    def connect(self) -> None:
-        """Open the joystick through pygame (unless a backend was injected).
+    def _open(self) -> GamepadBackend:
+        """Open the joystick through pygame.
 
         Raises:
             MissingExtraError: pygame is not installed.
             DeviceError: no joystick with that index.
         """
-        if self._backend is None:
-            pygame = require("pygame", "gamepad", what="GamepadOperator")
-            self._backend = _PygameJoystick(pygame, self.index)
-            self._owned = True
-
-    def disconnect(self) -> None:
-        """Close the joystick if this operator opened it."""
-        if self._owned and self._backend is not None:
-            self._backend.close()
-            self._backend = None
-            self._owned = False
+        pygame = require("pygame", "gamepad", what="GamepadOperator")
+        return _PygameJoystick(pygame, self.index)
 
     def reset(self, seed: int | None = None) -> None:
         """Nothing to reset: the pad's state is read fresh each tick."""
@@ -196,10 +187,3 @@ class GamepadOperator:
             return gamepad_command(axes, buttons, dt, m)
         except Exception:  # a read never raises: the robot holds instead
             return INVALID
-
-    def __enter__(self) -> GamepadOperator:
-        self.connect()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from cosurgeon.errors import ConfigError, require
 from cosurgeon.operators.base import HumanCommand, OperatorContext
-from cosurgeon.operators.device import INVALID, DeviceError, checked_command
+from cosurgeon.operators.device import INVALID, BackendDevice, DeviceError, checked_command
 
 __all__ = ["DEFAULT_FRAME", "HapticBackend", "HapticOperator"]
 
@@ -102,7 +102,7 @@ def _import_dhd() -> Any:
             raise  # the second MissingExtraError, with the same message
 
 
-class HapticOperator:
+class HapticOperator(BackendDevice[HapticBackend]):
     """An Omega.7 (or any Force Dimension device with a gripper) as an :class:`~cosurgeon.operators.base.Operator`.
 
     Args:
@@ -129,28 +129,22 @@ class HapticOperator:
         self.jaw_close_angle = float(jaw_close_angle)
         self.button_clutch = int(button_clutch)
         self.button_pedal = int(button_pedal)
-        self._backend: Any = backend
-        self._owned = False
+        super().__init__(backend)
         self.reset()
 
-    def connect(self) -> None:
-        """Open the first Force Dimension device (unless a backend was injected).
+    def _open(self) -> HapticBackend:
+        """Open the first Force Dimension device.
 
         Raises:
             MissingExtraError: the bindings are not installed.
             DeviceError: the device cannot be opened.
         """
-        if self._backend is None:
-            self._backend = _DhdBackend(_import_dhd())
-            self._owned = True
-        self.reset()
+        return _DhdBackend(_import_dhd())
 
-    def disconnect(self) -> None:
-        """Close the device if this operator opened it."""
-        if self._owned and self._backend is not None:
-            self._backend.close()
-            self._backend = None
-            self._owned = False
+    def connect(self) -> None:
+        """Open the device (unless a backend was injected; see :meth:`_open`) and forget the last position."""
+        super().connect()
+        self.reset()
 
     def reset(self, seed: int | None = None) -> None:
         """Forget the last position: the next reading gives no motion."""
@@ -175,10 +169,3 @@ class HapticOperator:
         except Exception:  # a read never raises: the robot holds instead
             self._prev = None
             return INVALID
-
-    def __enter__(self) -> HapticOperator:
-        self.connect()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()

@@ -33,7 +33,7 @@ import math
 import threading
 
 from cosurgeon.errors import ConfigError
-from cosurgeon.operators.base import HumanCommand, OperatorContext
+from cosurgeon.operators.base import Connectable, HumanCommand, OperatorContext
 from cosurgeon.operators.device import INVALID, checked_command
 
 __all__ = ["KEY_MAP", "KeyboardOperator", "keycode_name"]
@@ -65,7 +65,7 @@ def keycode_name(key: int | str) -> str | None:
     return name if name in KEY_MAP else None
 
 
-class KeyboardOperator:
+class KeyboardOperator(Connectable):
     """Maps key states to :class:`~cosurgeon.operators.base.HumanCommand`; see the module docstring.
 
     Args:
@@ -84,12 +84,6 @@ class KeyboardOperator:
         self._lock = threading.Lock()
         self.reset()
 
-    def connect(self) -> None:
-        """Nothing to open: key events come from outside."""
-
-    def disconnect(self) -> None:
-        """Nothing to close."""
-
     def reset(self, seed: int | None = None) -> None:
         """Release every key and open the jaws."""
         with self._lock:
@@ -99,8 +93,8 @@ class KeyboardOperator:
             self._jaw_closed = False
             self._now = -math.inf
 
-    def press(self, key: int | str) -> None:
-        """A key went down (press/release model: held until :meth:`release`)."""
+    def _key_down(self, key: int | str, held: bool) -> None:
+        """A press: the space bar toggles the jaws; another mapped key is held (``held``) or pending (press-only)."""
         name = keycode_name(key)
         if name is None:
             return
@@ -108,7 +102,11 @@ class KeyboardOperator:
             if name == " ":
                 self._jaw_closed = not self._jaw_closed
             else:
-                self._held.add(name)
+                (self._held if held else self._pending).add(name)
+
+    def press(self, key: int | str) -> None:
+        """A key went down (press/release model: held until :meth:`release`)."""
+        self._key_down(key, held=True)
 
     def release(self, key: int | str) -> None:
         """A key went up."""
@@ -121,14 +119,7 @@ class KeyboardOperator:
 
     def key_callback(self, keycode: int) -> None:
         """Press-only model, for ``mujoco.viewer.launch_passive(..., key_callback=...)``: hold for ``hold_time``."""
-        name = keycode_name(keycode)
-        if name is None:
-            return
-        with self._lock:
-            if name == " ":
-                self._jaw_closed = not self._jaw_closed
-            else:
-                self._pending.add(name)
+        self._key_down(keycode, held=False)
 
     def _active(self, now: float) -> set[str]:
         for name in self._pending:

@@ -38,7 +38,7 @@ import numpy as np
 
 from cosurgeon.errors import ConfigError
 from cosurgeon.geometry import yaw_from_quaternion
-from cosurgeon.operators.base import HumanCommand, OperatorContext
+from cosurgeon.operators.base import Connectable, HumanCommand, OperatorContext
 from cosurgeon.operators.device import INVALID, checked_command
 
 __all__ = ["MTMMap", "MTMOperator"]
@@ -86,7 +86,7 @@ class _Slot:
         self.arrived = -math.inf
 
 
-class MTMOperator:
+class MTMOperator(Connectable):
     """An MTM and the foot pedals over ROS 1 as an :class:`~cosurgeon.operators.base.Operator`.
 
     :meth:`connect` starts this process's ROS node if needed and subscribes; :meth:`read` never raises.
@@ -179,10 +179,3 @@ class MTMOperator:
             )
         except Exception:  # a read never raises: the robot holds instead
             return INVALID
-
-    def __enter__(self) -> MTMOperator:
-        self.connect()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()

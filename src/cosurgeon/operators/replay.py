@@ -32,7 +32,7 @@ from typing import IO, Any
 import numpy as np
 
 from cosurgeon.errors import ConfigError, CosurgeonError
-from cosurgeon.operators.base import HumanCommand, Operator, OperatorContext
+from cosurgeon.operators.base import Connectable, HumanCommand, Operator, OperatorContext
 from cosurgeon.operators.device import INVALID
 
 __all__ = [
@@ -241,7 +241,7 @@ def read_input_log(path: str | Path) -> InputLog:
     )
 
 
-class ReplayOperator:
+class ReplayOperator(Connectable):
     """Plays back an input log, by time (see the module docstring); implements
     :class:`~cosurgeon.operators.base.Operator`.
 
@@ -256,12 +256,6 @@ class ReplayOperator:
         self.log = read_input_log(path)
         self._times = self.log.times
         self.reset()
-
-    def connect(self) -> None:
-        """No device to open."""
-
-    def disconnect(self) -> None:
-        """No device to close."""
 
     def reset(self, seed: int | None = None) -> None:
         """Rewind to the start of the log (``seed`` is ignored: replay is deterministic)."""
@@ -305,7 +299,7 @@ class ReplayOperator:
         )
 
 
-class RecordingOperator:
+class RecordingOperator(Connectable):
     """Wraps an operator and writes every command it returns to an :class:`InputRecorder`.
 
     Args:

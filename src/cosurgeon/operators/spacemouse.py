@@ -30,19 +30,45 @@ from cosurgeon.errors import require
 from cosurgeon.operators.base import HumanCommand, OperatorContext
 from cosurgeon.operators.device import (
     INVALID,
+    BackendDevice,
     DeviceError,
     checked_command,
     shape_axis,
     validate_axis_map,
 )
 
-__all__ = ["SpaceMouseBackend", "SpaceMouseMap", "SpaceMouseOperator", "spacemouse_motion"]
+__all__ = ["SpaceMouseBackend", "SpaceMouseMap", "SpaceMouseOperator", "SpaceMouseState", "spacemouse_motion"]
+
+
+class SpaceMouseState(Protocol):
+    """One reading of the puck (``pyspacemouse``'s state has these): deflections in [-1, 1], and the buttons, as
+    ``buttons`` (or ``button``), a sequence of pressed flags."""
+
+    @property
+    def x(self) -> float:
+        """Push right."""
+        ...
+
+    @property
+    def y(self) -> float:
+        """Push away."""
+        ...
+
+    @property
+    def z(self) -> float:
+        """Pull up."""
+        ...
+
+    @property
+    def yaw(self) -> float:
+        """Twist about the vertical axis."""
+        ...
 
 
 class SpaceMouseBackend(Protocol):
-    """What the adapter reads: ``read()`` returns an object with ``x, y, z, yaw`` and ``buttons``."""
+    """What the adapter reads: ``read()`` returns a :class:`SpaceMouseState`."""
 
-    def read(self) -> Any:
+    def read(self) -> SpaceMouseState:
         """The current device state."""
         ...
 
@@ -88,14 +114,15 @@ class _PySpaceMouse:
             raise DeviceError("no SpaceMouse found: plug one in and check the hidraw permissions (see pyspacemouse)")
         self._dev = dev
 
-    def read(self) -> Any:
-        return self._mod.read()
+    def read(self) -> SpaceMouseState:
+        state: SpaceMouseState = self._mod.read()
+        return state
 
     def close(self) -> None:
         self._mod.close()
 
 
-class SpaceMouseOperator:
+class SpaceMouseOperator(BackendDevice[SpaceMouseBackend]):
     """A SpaceMouse as an :class:`~cosurgeon.operators.base.Operator`.
 
     Args:
@@ -105,28 +132,18 @@ class SpaceMouseOperator:
 
     def __init__(self, mapping: SpaceMouseMap | None = None, backend: SpaceMouseBackend | None = None) -> None:
         self.mapping = mapping or SpaceMouseMap()
-        self._backend: Any = backend
-        self._owned = False
+        super().__init__(backend)
         self.reset()
 
-    def connect(self) -> None:
-        """Open the first SpaceMouse (unless a backend was injected).
+    def _open(self) -> SpaceMouseBackend:
+        """Open the first SpaceMouse.
 
         Raises:
             MissingExtraError: pyspacemouse is not installed.
             DeviceError: no device found.
         """
-        if self._backend is None:
-            mod = require("pyspacemouse", "spacemouse", what="SpaceMouseOperator")
-            self._backend = _PySpaceMouse(mod)
-            self._owned = True
-
-    def disconnect(self) -> None:
-        """Close the device if this operator opened it."""
-        if self._owned and self._backend is not None:
-            self._backend.close()
-            self._backend = None
-            self._owned = False
+        mod = require("pyspacemouse", "spacemouse", what="SpaceMouseOperator")
+        return _PySpaceMouse(mod)
 
     def reset(self, seed: int | None = None) -> None:
         """Open the jaws and forget the button history."""
@@ -166,10 +183,3 @@ class SpaceMouseOperator:
             return cmd
         except Exception:  # a read never raises: the robot holds instead
             return INVALID
-
-    def __enter__(self) -> SpaceMouseOperator:
-        self.connect()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.disconnect()

@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from cosurgeon.experts.scripted import ExpertConfig
-from cosurgeon.operators.base import HumanCommand, OperatorContext
+from cosurgeon.operators.base import Connectable, HumanCommand, OperatorContext
 from cosurgeon.operators.device import INVALID
 from cosurgeon.operators.motor import tremor_components
 from cosurgeon.operators.surgeon.grasp import Grasp
@@ -37,7 +37,7 @@ from cosurgeon.sim.scene import SceneLayout
 __all__ = ["SimulatedSurgeon"]
 
 
-class SimulatedSurgeon:
+class SimulatedSurgeon(Connectable):
     """A parametrised novice surgeon; see :mod:`cosurgeon.operators.surgeon` for the model.
 
     Args:
@@ -79,12 +79,6 @@ class SimulatedSurgeon:
         self.reset()
 
     # ------------------------------------------------------------ Operator
-    def connect(self) -> None:
-        """Nothing to open."""
-
-    def disconnect(self) -> None:
-        """Nothing to close."""
-
     def reset(self, seed: int | None = None) -> None:
         """Start a trial: draw its tremor, perception offsets and pedal willingness from ``seed``."""
         p = self.params
