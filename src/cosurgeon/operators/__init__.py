@@ -5,8 +5,9 @@
 - Devices, each importing its vendor package only in ``connect()``: :mod:`~cosurgeon.operators.keyboard`,
   :mod:`~cosurgeon.operators.gamepad` (pygame), :mod:`~cosurgeon.operators.spacemouse` (pyspacemouse),
   :mod:`~cosurgeon.operators.haptic` (Force Dimension bindings).
-- :mod:`~cosurgeon.operators.simulated` and :mod:`~cosurgeon.operators.population`: the simulated novice surgeon and
-  its participant distributions (loaded on first use: ``SimulatedSurgeon``, ``SurgeonParams``, ``SurgeonPopulation``).
+- :mod:`~cosurgeon.operators.simulated` (the package :mod:`~cosurgeon.operators.surgeon`, one module per part of the
+  model) and :mod:`~cosurgeon.operators.population`: the simulated novice surgeon and its participant distributions
+  (loaded on first use: ``SimulatedSurgeon``, ``SurgeonParams``, ``SurgeonPopulation``).
 - :mod:`~cosurgeon.operators.motor`: the motor-control maths (minimum jerk, Fitts' law, tremor).
 - :mod:`~cosurgeon.operators.registry`: operators by name, for configs and the command line (:func:`make_operator`,
   :func:`device_operator`).
