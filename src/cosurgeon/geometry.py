@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "clamp_to_box",
     "exit_point",
     "from_box_frame",
     "inside_rectangle",
@@ -36,6 +37,21 @@ __all__ = [
 ]
 
 Vec = NDArray[np.float64]
+#: An axis-aligned box: its (low, high) corners [m].
+Box = tuple[tuple[float, float, float], tuple[float, float, float]]
+
+
+def clamp_to_box(x: float, y: float, z: float, box: Box) -> tuple[float, float, float]:
+    """The point ``(x, y, z)`` [m] clipped to ``box``, on plain floats (it runs every control tick).
+
+    The one workspace bound: the shared controller's safety bound and the environment's actions both clip with it.
+
+    Example:
+        >>> clamp_to_box(0.2, -0.5, 0.05, ((-0.1, -0.1, 0.0), (0.1, 0.1, 0.1)))
+        (0.1, -0.1, 0.05)
+    """
+    lo, hi = box
+    return min(max(x, lo[0]), hi[0]), min(max(y, lo[1]), hi[1]), min(max(z, lo[2]), hi[2])
 
 
 # ------------------------------------------------------------------------------------------------------------ angles

@@ -6,7 +6,8 @@ same limits hold in simulation and on the wire:
 - **finite**: a NaN or inf in the command never reaches the robot; the tool holds its setpoint instead;
 - **speed**: the translation per tick is capped at ``max_step`` [m] (``max_speed * control_dt``), the yaw change at
   ``max_yaw_step`` [rad];
-- **workspace**: the setpoint is clipped to the robot's task-frame box (the reachable volume under the RCM).
+- **workspace**: the setpoint is clipped to the robot's task-frame box (the reachable volume under the RCM), with
+  :func:`cosurgeon.geometry.clamp_to_box`, the one workspace bound (the environment's actions use it too).
 
 It is a pure function on plain floats (it runs every control tick).
 """
@@ -21,11 +22,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosurgeon.errors import ConfigError
+from cosurgeon.geometry import Box, clamp_to_box
 from cosurgeon.task import TipPose
 
 __all__ = ["SafeCommand", "SafetyLimits", "bound_command"]
-
-Box = tuple[tuple[float, float, float], tuple[float, float, float]]
 
 
 @dataclass(frozen=True)
@@ -99,9 +99,8 @@ def bound_command(setpoint: TipPose, dx: NDArray[np.floating], dyaw: float, limi
     if abs(w) > limits.max_yaw_step:
         w = math.copysign(limits.max_yaw_step, w)
         limited.append("yaw_rate")
-    lo, hi = limits.workspace
     tx, ty, tz = px + x, py + y, pz + z
-    cx, cy, cz = min(max(tx, lo[0]), hi[0]), min(max(ty, lo[1]), hi[1]), min(max(tz, lo[2]), hi[2])
+    cx, cy, cz = clamp_to_box(tx, ty, tz, limits.workspace)
     if (cx, cy, cz) != (tx, ty, tz):
         limited.append("workspace")
     yaw = min(math.pi, max(-math.pi, float(setpoint.yaw) + w))

@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from cosurgeon.envs.observation import OBS_DIM, OBS_DIMS, OBS_LAYOUT, obs_bounds, obstacle_descriptor
 from cosurgeon.errors import ConfigError, InvalidActionError, StartStateError
+from cosurgeon.geometry import clamp_to_box
 from cosurgeon.sim.events import FAILURE_KINDS, Event
 from cosurgeon.sim.peg_transfer import PegTransferSim, Workspace
 from cosurgeon.sim.scene import OBSTACLES, SceneLayout, obstacle_pose, sample_obstacle_pose
@@ -185,6 +186,7 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         )
         if not (self.sim.workspace.contains(self.start_low) and self.sim.workspace.contains(self.start_high)):
             raise ConfigError("the random start box must lie inside the workspace")
+        self._workspace_box = (self.sim.workspace.low, self.sim.workspace.high)
         self.goal_peg = self.layout.close_peg if target == "close" else self.layout.far_peg
         self.goal_pos = self.sim.peg_top(self.goal_peg)
         self.metadata = dict(self.metadata, render_fps=round(1.0 / self.control_dt))
@@ -292,7 +294,14 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             close_jaw: close (True) or open (False) the jaws.
         """
         sim = self.sim
-        events = sim.advance(tip_target, yaw_target, close_jaw, self.control_dt)
+        if len(tip_target) != 3:
+            raise ValueError(f"tip_target must be 3 numbers [m], got {len(tip_target)}")
+        tx, ty, tz = (float(v) for v in tip_target)
+        inside = clamp_to_box(tx, ty, tz, self._workspace_box)
+        t0 = sim.time
+        events = sim.advance(inside, yaw_target, close_jaw, self.control_dt)
+        if inside != (tx, ty, tz) and not any(e.kind == "workspace" for e in events):
+            events.insert(0, Event("workspace", t0, {"target": [tx, ty, tz]}))
         self._steps += 1
         self.events.extend(events)
         success = (not sim.grasped) and sim.block_location == self._goal_location

@@ -33,7 +33,7 @@ _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
 @dataclass(frozen=True)
 class Workspace:
-    """Axis-aligned box that tool-tip setpoints are clipped to, in world coordinates [m]."""
+    """Axis-aligned box that tool-tip setpoints stay in, in world coordinates [m] (the callers clip to it)."""
 
     low: tuple[float, float, float] = (-0.10, -0.065, 0.002)
     high: tuple[float, float, float] = (0.10, 0.065, 0.09)
@@ -390,8 +390,9 @@ class PegTransferSim:
         """Move the setpoint to a new tool-tip target and simulate ``duration`` seconds.
 
         Args:
-            tip_target: desired tool-tip position (3,) in the world [m]; clipped to the workspace and to
-                ``max_tracking_error`` ahead of the measured tip.
+            tip_target: desired tool-tip position (3,) in the world [m], inside the workspace (the caller bounds it:
+                :func:`cosurgeon.geometry.clamp_to_box`); limited to ``max_tracking_error`` ahead of the measured tip.
+                A target the arm cannot reach is a ``workspace`` event and leaves the setpoint where it was.
             yaw_target: desired tool-tip yaw [rad].
             close_jaw: close (True) or open (False) the jaws; the jaw moves at ``jaw_rate``.
             duration: simulated time [s]; rounded to whole physics timesteps.
@@ -404,10 +405,7 @@ class PegTransferSim:
         # Plain floats: this runs every control tick and numpy's per-call overhead dominates on 3-vectors.
         if len(tip_target) != 3:
             raise ValueError(f"tip_target must be 3 numbers [m], got {len(tip_target)}")
-        tx, ty, tz = (float(v) for v in tip_target)
-        lo, hi = self.workspace.low, self.workspace.high
-        cx, cy, cz = min(max(tx, lo[0]), hi[0]), min(max(ty, lo[1]), hi[1]), min(max(tz, lo[2]), hi[2])
-        out_of_box = (cx, cy, cz) != (tx, ty, tz)
+        cx, cy, cz = (float(v) for v in tip_target)
         px, py, pz = d.site_xpos[self._tip_site].tolist()
         lx, ly, lz = cx - px, cy - py, cz - pz
         dist = math.sqrt(lx * lx + ly * ly + lz * lz)
@@ -422,10 +420,7 @@ class PegTransferSim:
             self.q_ref = q
             d.ctrl[:6] = q
         except UnreachableError as exc:
-            out_of_box = True
             events.append(Event("workspace", self.time, {"reason": str(exc)}))
-        if out_of_box and not events:
-            events.append(Event("workspace", self.time, {"target": [tx, ty, tz]}))
 
         # Jaw: slew towards open / closed; while holding, stop at the tab's thickness.
         self.jaw_closed = bool(close_jaw)
