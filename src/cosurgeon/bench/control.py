@@ -105,7 +105,42 @@ def bench_control(
     t0 = time.perf_counter()
     planner.plan(robot.snapshot(), robot.observation())
     regen_ms = 1000 * (time.perf_counter() - t0)
-    best = {s: np.full(n, np.inf) for s in STAGES}
+    best = _replay(contexts, d_log, make_operator, make_agent, planner, robot, cfg, seed, repeats)
+    planner.close()
+    robot.close()
+    tick = np.sum([best[s] for s in STAGES], axis=0)
+    out = _stats(tick)
+    step = _stats(best["controller"])
+    return {
+        "tick_p50_ms": out["p50_ms"],
+        "tick_p99_ms": out["p99_ms"],
+        "tick_mean_ms": out["mean_ms"],
+        "controller_step_p50_ms": step["p50_ms"],
+        "controller_step_p99_ms": step["p99_ms"],
+        "stages": {s: _stats(best[s]) for s in STAGES},
+        "ticks": n,
+        "repeats": repeats,
+        "control_dt": cfg.control_dt,
+        "trial_status": result.status,
+        "path_regeneration_ms": regen_ms,
+        "path_generations_in_trial": result.path_generations,
+        "scene": {"mode": "sup", "target": target, "obstacle": obstacle, "seed": seed},
+    }
+
+
+def _replay(
+    contexts: list[OperatorContext],
+    d_log: np.ndarray,
+    make_operator: Callable[[], Any],
+    make_agent: Callable[[SharedControlConfig], Any],
+    planner: RolloutPlanner,
+    robot: Any,
+    cfg: SharedControlConfig,
+    seed: int,
+    repeats: int,
+) -> dict[str, np.ndarray]:
+    """Replay a recorded trial's ticks ``repeats`` times; the best time [ns] of each stage at each tick."""
+    best = {s: np.full(len(contexts), np.inf) for s in STAGES}
     limits = SafetyLimits(cfg.step_len, cfg.yaw_step, robot.workspace_box)
     setpoints = [TipPose(np.asarray(c.obs[:3], dtype=np.float64), float(c.obs[3])) for c in contexts]
     for _ in range(repeats):
@@ -127,23 +162,4 @@ def bench_control(
             c5 = time.perf_counter_ns()
             for s, v in zip(STAGES, (c1 - c0, c2 - c1, c3 - c2, c4 - c3, c5 - c4), strict=True):
                 best[s][i] = min(best[s][i], v)
-    planner.close()
-    robot.close()
-    tick = np.sum([best[s] for s in STAGES], axis=0)
-    out = _stats(tick)
-    step = _stats(best["controller"])
-    return {
-        "tick_p50_ms": out["p50_ms"],
-        "tick_p99_ms": out["p99_ms"],
-        "tick_mean_ms": out["mean_ms"],
-        "controller_step_p50_ms": step["p50_ms"],
-        "controller_step_p99_ms": step["p99_ms"],
-        "stages": {s: _stats(best[s]) for s in STAGES},
-        "ticks": n,
-        "repeats": repeats,
-        "control_dt": cfg.control_dt,
-        "trial_status": result.status,
-        "path_regeneration_ms": regen_ms,
-        "path_generations_in_trial": result.path_generations,
-        "scene": {"mode": "sup", "target": target, "obstacle": obstacle, "seed": seed},
-    }
+    return best

@@ -256,49 +256,12 @@ class SharedController:
         cfg = self.config
         t = view.time
         events: list[dict[str, Any]] = []
-        abort: str | None = None
-        valid = human.valid and _finite(human.dpos) and math.isfinite(human.dyaw)
-        if not valid:
-            if self._dropout_since is None:
-                self._dropout_since = t
-                events.append({"kind": "device_dropout", "time": t})
-            if t - self._dropout_since >= cfg.dropout_abort_s - 1e-12:
-                abort = "device dropout"
-                events.append({"kind": "abort", "time": t, "reason": abort})
-            human = HumanCommand(jaw_closed=self._last_jaw_h)
-        elif self._dropout_since is not None:
-            events.append({"kind": "device_restored", "time": t})
-            self._dropout_since = None
-        self._last_jaw_h = human.jaw_closed
-        if human.pedal and not self.pedal_latched:
-            self.pedal_latched = True
-            events.append({"kind": "pedal", "time": t})
-
-        # Human command: clutch-aware, scaled, tremor-filtered.
-        hand_path = 0.0
-        if not human.clutch and valid:
-            dpos = human.dpos
-            hand_path = math.sqrt(float(dpos[0]) ** 2 + float(dpos[1]) ** 2 + float(dpos[2]) ** 2)
-            self._p_h = self._p_h + cfg.motion_scale * np.asarray(dpos, dtype=np.float64)
-        filtered = self._filter.filter(self._p_h) if self._filter is not None else self._p_h
-        dx_h = filtered - self._filtered_prev
-        self._filtered_prev = filtered
-
-        # Agent command.
-        use_agent = agent_action is not None and self.mode != "fc"
-        if use_agent:
-            inc = self._codec.decode(agent_action)  # type: ignore[arg-type]
-            dx_a, dyaw_a, jaw_a = np.array(inc.dx), inc.dyaw, inc.jaw_closed
-        else:
-            dx_a, dyaw_a, jaw_a = _ZERO3, 0.0, human.jaw_closed
-        self.agent_velocity = dx_a / cfg.control_dt
+        human, valid, abort = self._check_operator(human, t, events)
+        hand_path, dx_h = self._human_command(human, valid)
+        dx_a, dyaw_a, jaw_a = self._agent_command(agent_action, human.jaw_closed)
 
         # Mode and law.
-        grasped = view.grasped
-        was_near = self._near == (True, grasped)  # near the same target on the last tick
-        near = view.target_distance() <= (cfg.near_exit_radius if was_near else cfg.near_radius)
-        self._near = (near, grasped)
-        law = mode_law(self.mode, near, self.pedal_latched)
+        law = mode_law(self.mode, self._near_target(view), self.pedal_latched)
         if law == "blend":
             dx, rec = self.arbiter.arbitrate(dx_h, dx_a, D)
             k, w_h, w_a = float(rec.k_alpha), float(rec.human_weight), float(rec.agent_weight)
@@ -346,6 +309,62 @@ class SharedController:
             abort=abort,
         )
         return RobotCommand(dx, float(dyaw), jaw, hold), record
+
+    def _check_operator(
+        self, human: HumanCommand, t: float, events: list[dict[str, Any]]
+    ) -> tuple[HumanCommand, bool, str | None]:
+        """The dropout timer and the pedal latch: (the command to use, whether it was valid, why to abort or None)."""
+        abort: str | None = None
+        valid = human.valid and _finite(human.dpos) and math.isfinite(human.dyaw)
+        if not valid:
+            if self._dropout_since is None:
+                self._dropout_since = t
+                events.append({"kind": "device_dropout", "time": t})
+            if t - self._dropout_since >= self.config.dropout_abort_s - 1e-12:
+                abort = "device dropout"
+                events.append({"kind": "abort", "time": t, "reason": abort})
+            human = HumanCommand(jaw_closed=self._last_jaw_h)
+        elif self._dropout_since is not None:
+            events.append({"kind": "device_restored", "time": t})
+            self._dropout_since = None
+        self._last_jaw_h = human.jaw_closed
+        if human.pedal and not self.pedal_latched:
+            self.pedal_latched = True
+            events.append({"kind": "pedal", "time": t})
+        return human, valid, abort
+
+    def _human_command(self, human: HumanCommand, valid: bool) -> tuple[float, NDArray[np.float64]]:
+        """(hand path this tick [m], dx_h (3,) [m]): clutch-aware, scaled, tremor-filtered."""
+        hand_path = 0.0
+        if not human.clutch and valid:
+            dpos = human.dpos
+            hand_path = math.sqrt(float(dpos[0]) ** 2 + float(dpos[1]) ** 2 + float(dpos[2]) ** 2)
+            self._p_h = self._p_h + self.config.motion_scale * np.asarray(dpos, dtype=np.float64)
+        filtered = self._filter.filter(self._p_h) if self._filter is not None else self._p_h
+        dx_h = filtered - self._filtered_prev
+        self._filtered_prev = filtered
+        return hand_path, dx_h
+
+    def _agent_command(
+        self, agent_action: NDArray[np.floating] | None, jaw_h: bool
+    ) -> tuple[NDArray[np.float64], float, bool]:
+        """(dx_a (3,) [m], dyaw_a [rad], jaw closed) of the agent's action; zero motion and the human's jaw without."""
+        if agent_action is not None and self.mode != "fc":
+            inc = self._codec.decode(agent_action)
+            dx_a, dyaw_a, jaw_a = np.array(inc.dx), inc.dyaw, inc.jaw_closed
+        else:
+            dx_a, dyaw_a, jaw_a = _ZERO3, 0.0, jaw_h
+        self.agent_velocity = dx_a / self.config.control_dt
+        return dx_a, dyaw_a, jaw_a
+
+    def _near_target(self, view: TaskView) -> bool:
+        """Near the current target (:meth:`TaskView.target_distance`), with the hand-over's hysteresis."""
+        cfg = self.config
+        grasped = view.grasped
+        was_near = self._near == (True, grasped)  # near the same target on the last tick
+        near = view.target_distance() <= (cfg.near_exit_radius if was_near else cfg.near_radius)
+        self._near = (near, grasped)
+        return near
 
     def _jaw_rule(self, law: str, human_leads: bool, jaw_h: bool, jaw_a: bool) -> tuple[bool, str]:
         rule = self.config.jaw_rule

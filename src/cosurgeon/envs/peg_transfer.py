@@ -80,6 +80,30 @@ def task_stage(grasped: bool, tip_to_tab: float, block_to_goal_xy: float, on_goa
     return "grasp" if tip_to_tab <= near else "approach"
 
 
+#: The render modes: endoscope frames, or the interactive MuJoCo viewer.
+RENDER_MODES: tuple[str, ...] = ("rgb_array", "human")
+
+
+def _check_choices(
+    target: str, obstacle: str, obs_version: int, obstacle_poses: str, render_mode: str | None, reward_type: str
+) -> None:
+    """One-line errors for the env's named choices (see :class:`PegTransferEnv`)."""
+    if target not in TARGETS:
+        raise ConfigError(f"unknown target {target!r}; use one of {', '.join(TARGETS)}")
+    if obstacle not in OBSTACLES:
+        raise ConfigError(f"unknown obstacle {obstacle!r}; use one of {', '.join(OBSTACLES)}")
+    if obs_version not in OBS_DIMS:
+        raise ConfigError(f"unknown obs_version {obs_version!r}; use 1 (19-D) or 2 (25-D, with the obstacle)")
+    if obstacle_poses not in OBSTACLE_POSES:
+        raise ConfigError(f"unknown obstacle_poses {obstacle_poses!r}; use one of {', '.join(OBSTACLE_POSES)}")
+    if obstacle_poses == "random" and obstacle != "physical":
+        raise ConfigError("obstacle_poses='random' moves the physical obstacle; use it with obstacle='physical'")
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ConfigError(f"unknown render_mode {render_mode!r}; use rgb_array or human")
+    if reward_type not in ("sparse", "dense"):
+        raise ConfigError(f"unknown reward_type {reward_type!r}; use sparse or dense")
+
+
 class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """Peg transfer with a simulated dVRK PSM.
 
@@ -106,7 +130,7 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obstacle_poses: ``"fixed"`` or ``"random"`` (:data:`OBSTACLE_POSES`; ``random`` needs the physical obstacle).
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}  # noqa: RUF012
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10}  # noqa: RUF012
 
     def __init__(
         self,
@@ -129,26 +153,14 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obs_version: int = 1,
         obstacle_poses: str = "fixed",
     ) -> None:
-        if target not in TARGETS:
-            raise ConfigError(f"unknown target {target!r}; use one of {', '.join(TARGETS)}")
-        if obstacle not in OBSTACLES:
-            raise ConfigError(f"unknown obstacle {obstacle!r}; use one of {', '.join(OBSTACLES)}")
-        if obs_version not in OBS_DIMS:
-            raise ConfigError(f"unknown obs_version {obs_version!r}; use 1 (19-D) or 2 (25-D, with the obstacle)")
-        if obstacle_poses not in OBSTACLE_POSES:
-            raise ConfigError(f"unknown obstacle_poses {obstacle_poses!r}; use one of {', '.join(OBSTACLE_POSES)}")
-        if obstacle_poses == "random" and obstacle != "physical":
-            raise ConfigError("obstacle_poses='random' moves the physical obstacle; use it with obstacle='physical'")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ConfigError(f"unknown render_mode {render_mode!r}; use rgb_array or human")
-        if reward_type not in ("sparse", "dense"):
-            raise ConfigError(f"unknown reward_type {reward_type!r}; use sparse or dense")
-        for name, val in (
-            ("control_dt", control_dt),
-            ("max_speed", max_speed),
-            ("max_yaw_rate", max_yaw_rate),
-            ("time_limit", time_limit),
-        ):
+        _check_choices(target, obstacle, obs_version, obstacle_poses, render_mode, reward_type)
+        positive = {
+            "control_dt": control_dt,
+            "max_speed": max_speed,
+            "max_yaw_rate": max_yaw_rate,
+            "time_limit": time_limit,
+        }
+        for name, val in positive.items():
             if not (math.isfinite(val) and val > 0):
                 raise ConfigError(f"{name} must be a positive number, got {val!r}")
         self.layout = layout or SceneLayout()
