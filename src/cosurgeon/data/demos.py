@@ -134,10 +134,6 @@ def record_demos(
     if n < 1:
         raise DemoFileError("n must be at least 1")
     out.parent.mkdir(parents=True, exist_ok=True)
-    from minari.data_collector.episode_buffer import EpisodeBuffer
-
-    from cosurgeon.envs.rollout import rollout
-
     env_kwargs: dict[str, Any] = {"target": target, "obstacle": obstacle}
     if obstacle_poses != "fixed":
         env_kwargs.update(obstacle_poses=obstacle_poses, obs_version=2)
@@ -153,32 +149,13 @@ def record_demos(
                 raise DemoFileError(f"the expert succeeded in only {len(episodes)} of {attempts} episodes")
             ep_seed = seed + attempts
             attempts += 1
-            options = None if random_starts else dict(DEFAULT_START)
-            policy.rng = np.random.default_rng(ep_seed)
-            res = rollout(env, policy, seed=ep_seed, options=options)
-            if not res.success:  # keep successful demonstrations only; the count of attempts is recorded
+            recorded = _record_episode(
+                env, policy, ep_seed, None if random_starts else dict(DEFAULT_START), len(buffers)
+            )
+            if recorded is None:  # keep successful demonstrations only; the count of attempts is recorded
                 continue
-            pose = env.unwrapped.obstacle_option() if obstacle_poses != "fixed" else None  # type: ignore[attr-defined]
-            if pose is not None:  # the drawn pose, so that the episode's start can be replayed with its obstacle
-                options = dict(options or {}, obstacle_pose=pose)
-            t = res.steps
-            terminations = [False] * t
-            terminations[-1] = True
-            buffers.append(
-                EpisodeBuffer(
-                    id=len(buffers),
-                    seed=ep_seed,
-                    options=options,
-                    observations=list(res.observations),
-                    actions=list(res.actions),
-                    rewards=list(res.rewards),
-                    terminations=terminations,
-                    truncations=[False] * t,
-                )
-            )
-            episodes.append(
-                {"seed": ep_seed, "options": options or {}, "success": True, "steps": t, "failures": res.failures}
-            )
+            buffers.append(recorded[0])
+            episodes.append(recorded[1])
             bar.advance(task)
     env.close()
     config = {
@@ -205,6 +182,56 @@ def record_demos(
         attempts=attempts,
         episodes=episodes,
     )
+
+
+def episode_buffer(
+    index: int,
+    seed: int | None,
+    observations: list[NDArray[np.float32]],
+    actions: list[NDArray[np.float32]],
+    rewards: list[float],
+    terminated: bool,
+    options: dict[str, Any] | None = None,
+) -> Any:
+    """One Minari ``EpisodeBuffer`` of T steps (T + 1 observations) that ends terminated or, if not, truncated."""
+    from minari.data_collector.episode_buffer import EpisodeBuffer
+
+    t = len(actions)
+    return EpisodeBuffer(
+        id=index,
+        seed=seed,
+        options=options,
+        observations=observations,
+        actions=actions,
+        rewards=rewards,
+        terminations=[False] * (t - 1) + [terminated],
+        truncations=[False] * (t - 1) + [not terminated],
+    )
+
+
+def _record_episode(
+    env: gym.Env[Any, Any], policy: _NoisyExpert, ep_seed: int, options: dict[str, Any] | None, index: int
+) -> tuple[Any, dict[str, Any]] | None:
+    """One expert episode from ``options`` (None: a random start) as (buffer, episode record), or None if it failed."""
+    from cosurgeon.envs.rollout import rollout
+
+    policy.rng = np.random.default_rng(ep_seed)
+    res = rollout(env, policy, seed=ep_seed, options=options)
+    if not res.success:
+        return None
+    pose = env.unwrapped.obstacle_option() if env.unwrapped.obstacle_poses != "fixed" else None  # type: ignore[attr-defined]
+    if pose is not None:  # the drawn pose, so that the episode's start can be replayed with its obstacle
+        options = dict(options or {}, obstacle_pose=pose)
+    buffer = episode_buffer(
+        index, ep_seed, list(res.observations), list(res.actions), list(res.rewards), True, options=options
+    )
+    return buffer, {
+        "seed": ep_seed,
+        "options": options or {},
+        "success": True,
+        "steps": res.steps,
+        "failures": res.failures,
+    }
 
 
 def write_demos(

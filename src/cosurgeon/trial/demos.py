@@ -12,18 +12,16 @@ __all__ = ["record_trials_as_demos"]
 
 def record_trials_as_demos(
     out: Path | str, results: list[TrialResult], operator_name: str, overwrite: bool = False
-) -> Any:
+) -> dict[str, Any]:
     """Write shared-control trials as a demonstration set, through the same writer as the expert recorder.
 
     Each trial becomes one episode: the observations and the executed actions (the arbitrated command). All trials
     must share the target and obstacle. Returns the sidecar record.
     """
-
-    from cosurgeon.data.demos import DemoFileError, write_demos
+    from cosurgeon.data.demos import DemoFileError, episode_buffer, write_demos
     from cosurgeon.errors import require
 
-    episode_buffer = require("minari.data_collector.episode_buffer", "learn", what="recording trials as demos")
-    EpisodeBuffer = episode_buffer.EpisodeBuffer
+    require("minari.data_collector.episode_buffer", "learn", what="recording trials as demos")
 
     out = Path(out)
     if not results:
@@ -38,18 +36,14 @@ def record_trials_as_demos(
     for i, r in enumerate(results):
         if not r.log.action or r.log.final_obs is None:
             continue
-        t = len(r.log.action)
-        terminated = [False] * t
-        terminated[-1] = r.status == "success"
         buffers.append(
-            EpisodeBuffer(
-                id=len(buffers),
-                seed=r.seed,
-                observations=[*r.log.obs, r.log.final_obs],
-                actions=list(r.log.action),
-                rewards=list(r.log.rewards),
-                terminations=terminated,
-                truncations=[False] * (t - 1) + [not terminated[-1]],
+            episode_buffer(
+                len(buffers),
+                r.seed,
+                [*r.log.obs, r.log.final_obs],
+                list(r.log.action),
+                list(r.log.rewards),
+                r.status == "success",
             )
         )
         episodes.append(
@@ -57,7 +51,7 @@ def record_trials_as_demos(
                 "seed": r.seed,
                 "options": {},
                 "success": r.placed,
-                "steps": t,
+                "steps": len(r.log.action),
                 "mode": r.mode,
                 "status": r.status,
                 "failures": r.failures,
