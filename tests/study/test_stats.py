@@ -31,6 +31,7 @@ from scipy import stats as sps
 
 from cosurgeon.errors import ConfigError, CosurgeonError
 from cosurgeon.study import stats as ss
+from cosurgeon.study.stats.tests import _paired_differences
 
 DATA = Path(__file__).parent / "data"
 
@@ -323,7 +324,7 @@ def test_wilcoxon_bonferroni_multiplies_by_number_of_pairs() -> None:
         assert p.p == pytest.approx(min(1.0, 3 * p.p_unadjusted))
         assert p.df is None and p.effect_size_kind == "r"
     # Float noise must not break ties: 5.40 - 5.50 and 5.50 - 5.60 are the same difference.
-    assert len(set(ss._paired_differences(ROUNDING[:, 0], ROUNDING[:, 1]).tolist())) < 22
+    assert len(set(_paired_differences(ROUNDING[:, 0], ROUNDING[:, 1]).tolist())) < 22
 
 
 # ------------------------------------------------------------------------------------------- descriptives, misc
