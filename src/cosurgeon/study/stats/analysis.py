@@ -10,10 +10,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from cosurgeon.errors import ConfigError, optional_imports
 from cosurgeon.study.stats.effects import cohens_d, cohens_dz, describe, percent_reduction
-from cosurgeon.study.stats.results import Pairwise, RMAnovaResult
+from cosurgeon.study.stats.results import Pairwise, RMAnovaResult, ShapiroWilkResult
 from cosurgeon.study.stats.tests import (
     friedman,
     one_way_anova,
@@ -89,6 +90,84 @@ def _rm_anova_dict(res: RMAnovaResult, alpha: float) -> dict[str, Any]:
     }
 
 
+def _path(normality: Mapping[str, ShapiroWilkResult], alpha: float) -> tuple[bool, str]:
+    """The paper's rule: whether every condition is normal (the parametric path), and the reason in words."""
+    k = len(normality)
+    failed = [(c, r.p) for c, r in normality.items() if not (math.isfinite(r.p) and r.p >= alpha)]
+    if not failed:
+        worst = min(normality.items(), key=lambda item: item[1].p)
+        return True, (
+            f"Shapiro-Wilk did not reject normality for any of the {k} conditions at alpha = {alpha:g} (smallest "
+            f"p = {_fmt(worst[1].p)}, '{worst[0]}'), so, following the paper, the parametric path: one-way ANOVA "
+            "with Bonferroni and Fisher's LSD post-hoc tests, and beside it the repeated-measures ANOVA that matches "
+            "the within-subject design"
+        )
+    listed = ", ".join(
+        f"'{c}' (p = {_fmt(p)})" if math.isfinite(p) else f"'{c}' (constant values: undefined)" for c, p in failed
+    )
+    omnibus = "Friedman test with Bonferroni-corrected Wilcoxon signed-rank post-hoc tests"
+    if k == 2:
+        omnibus = "Wilcoxon signed-rank test (Friedman needs 3 or more conditions)"
+    return False, (
+        f"Shapiro-Wilk did not support normality at alpha = {alpha:g} for {listed}, so, following the paper, the "
+        f"non-parametric path: {omnibus}"
+    )
+
+
+def _effect_sizes(x: NDArray[np.float64], conditions: list[str]) -> list[dict[str, Any]]:
+    """Mean difference, Cohen's d and d_z of every pair of the conditions (columns of x (n, k))."""
+    return [
+        {
+            "a": conditions[i],
+            "b": conditions[j],
+            "mean_diff": float(np.mean(x[:, i]) - np.mean(x[:, j])),
+            "cohens_d": cohens_d(x[:, i], x[:, j]),
+            "cohens_dz": cohens_dz(x[:, i], x[:, j]),
+        }
+        for i, j in itertools.combinations(range(x.shape[1]), 2)
+    ]
+
+
+def _parametric(
+    cols: Mapping[str, NDArray[np.float64]], x: NDArray[np.float64], conditions: list[str], alpha: float
+) -> dict[str, Any]:
+    """The parametric path: the paper's one-way ANOVA and post-hoc tests, and the repeated-measures ANOVA beside it."""
+    return {
+        "oneway_anova": {
+            **one_way_anova(cols)._asdict(),
+            "note": "between-groups ANOVA as in the paper; it ignores that every subject used every condition",
+        },
+        "posthoc_bonferroni": _pair_dicts(posthoc_bonferroni(cols), alpha),
+        "posthoc_lsd": _pair_dicts(posthoc_lsd(cols), alpha),
+        "rm_anova": _rm_anova_dict(rm_anova(x, conditions), alpha),
+        "posthoc_paired_t": _pair_dicts(posthoc_paired_t(x, conditions), alpha),
+    }
+
+
+def _nonparametric(x: NDArray[np.float64], conditions: list[str], alpha: float, notes: list[str]) -> dict[str, Any]:
+    """The non-parametric path: Friedman (3 or more conditions) and the Wilcoxon tests; notes a skipped Friedman."""
+    k = x.shape[1]
+    out: dict[str, Any] = {
+        "friedman": friedman(x, conditions)._asdict() if k >= 3 else None,
+        "posthoc_wilcoxon": _pair_dicts(posthoc_wilcoxon(x, conditions), alpha),
+    }
+    if k == 2:
+        notes.append("Friedman test skipped: it needs 3 or more conditions; the Wilcoxon test is the omnibus test")
+    return out
+
+
+def _reductions(cols: Mapping[str, NDArray[np.float64]], control: str, notes: list[str]) -> dict[str, Any]:
+    """Each condition's percent reduction of the mean relative to ``control``; notes an undefined one."""
+    means = {c: float(np.mean(v)) for c, v in cols.items()}
+    if means[control] == 0:
+        notes.append(f"percent reductions undefined: the mean of the control '{control}' is 0")
+    return {
+        "control": control,
+        "formula": "(mean_control - mean_condition) / mean_control * 100",
+        "percent_reduction_of_mean": {c: percent_reduction(means[control], m) for c, m in means.items()},
+    }
+
+
 def analyze(
     df: pd.DataFrame,
     dv: str,
@@ -131,32 +210,9 @@ def analyze(
             f"control condition '{control}' is not in column '{within}'; choose one of {_names(conditions)}"
         )
     x = wide.to_numpy(dtype=np.float64)  # (n, k)
-    n, k = x.shape
     cols = {c: x[:, j] for j, c in enumerate(conditions)}
-
     normality = {c: shapiro_wilk(v) for c, v in cols.items()}
-    failed = [(c, r.p) for c, r in normality.items() if not (math.isfinite(r.p) and r.p >= alpha)]
-    parametric = not failed
-    if parametric:
-        worst = min(normality.items(), key=lambda item: item[1].p)
-        reason = (
-            f"Shapiro-Wilk did not reject normality for any of the {k} conditions at alpha = {alpha:g} (smallest "
-            f"p = {_fmt(worst[1].p)}, '{worst[0]}'), so, following the paper, the parametric path: one-way ANOVA "
-            "with Bonferroni and Fisher's LSD post-hoc tests, and beside it the repeated-measures ANOVA that matches "
-            "the within-subject design"
-        )
-    else:
-        listed = ", ".join(
-            f"'{c}' (p = {_fmt(p)})" if math.isfinite(p) else f"'{c}' (constant values: undefined)" for c, p in failed
-        )
-        omnibus = "Friedman test with Bonferroni-corrected Wilcoxon signed-rank post-hoc tests"
-        if k == 2:
-            omnibus = "Wilcoxon signed-rank test (Friedman needs 3 or more conditions)"
-        reason = (
-            f"Shapiro-Wilk did not support normality at alpha = {alpha:g} for {listed}, so, following the paper, the "
-            f"non-parametric path: {omnibus}"
-        )
-
+    parametric, reason = _path(normality, alpha)
     result: dict[str, Any] = {
         "schema": SCHEMA,
         "schema_version": SCHEMA_VERSION,
@@ -166,7 +222,7 @@ def analyze(
         "alpha": alpha,
         "control": None if control is None else str(control),
         "conditions": conditions,
-        "n_subjects": n,
+        "n_subjects": x.shape[0],
         "subjects": [str(s) for s in wide.index],
         "notes": notes,
         "descriptives": {c: describe(v)._asdict() for c, v in cols.items()},
@@ -180,48 +236,11 @@ def analyze(
         },
         "path": "parametric" if parametric else "nonparametric",
         "path_reason": reason,
-        "parametric": None,
-        "nonparametric": None,
-        "pairs": [
-            {
-                "a": conditions[i],
-                "b": conditions[j],
-                "mean_diff": float(np.mean(x[:, i]) - np.mean(x[:, j])),
-                "cohens_d": cohens_d(x[:, i], x[:, j]),
-                "cohens_dz": cohens_dz(x[:, i], x[:, j]),
-            }
-            for i, j in itertools.combinations(range(k), 2)
-        ],
-        "reductions": None,
+        "parametric": _parametric(cols, x, conditions, alpha) if parametric else None,
+        "nonparametric": None if parametric else _nonparametric(x, conditions, alpha, notes),
+        "pairs": _effect_sizes(x, conditions),
+        "reductions": None if control is None else _reductions(cols, str(control), notes),
     }
-    if parametric:
-        result["parametric"] = {
-            "oneway_anova": {
-                **one_way_anova(cols)._asdict(),
-                "note": "between-groups ANOVA as in the paper; it ignores that every subject used every condition",
-            },
-            "posthoc_bonferroni": _pair_dicts(posthoc_bonferroni(cols), alpha),
-            "posthoc_lsd": _pair_dicts(posthoc_lsd(cols), alpha),
-            "rm_anova": _rm_anova_dict(rm_anova(x, conditions), alpha),
-            "posthoc_paired_t": _pair_dicts(posthoc_paired_t(x, conditions), alpha),
-        }
-    else:
-        result["nonparametric"] = {
-            "friedman": friedman(x, conditions)._asdict() if k >= 3 else None,
-            "posthoc_wilcoxon": _pair_dicts(posthoc_wilcoxon(x, conditions), alpha),
-        }
-        if k == 2:
-            notes.append("Friedman test skipped: it needs 3 or more conditions; the Wilcoxon test is the omnibus test")
-    if control is not None:
-        control = str(control)
-        means = {c: float(np.mean(v)) for c, v in cols.items()}
-        if means[control] == 0:
-            notes.append(f"percent reductions undefined: the mean of the control '{control}' is 0")
-        result["reductions"] = {
-            "control": control,
-            "formula": "(mean_control - mean_condition) / mean_control * 100",
-            "percent_reduction_of_mean": {c: percent_reduction(means[control], m) for c, m in means.items()},
-        }
     return dict(_jsonable(result))
 
 

@@ -31,25 +31,8 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
-def to_wide(df: pd.DataFrame, dv: str, within: str, subject: str) -> tuple[pd.DataFrame, list[str]]:
-    """Validate long-format study data and reshape it to one row per subject and one column per condition.
-
-    Conditions and subjects keep their order of first appearance; labels become strings. Rows are referred to by
-    their 1-based position in ``df`` (for a CSV, the line number minus the header line).
-
-    Args:
-        df: long-format data, one row per measurement.
-        dv: name of the numeric dependent-variable column (e.g. completion time [s]).
-        within: name of the condition column (e.g. control mode: SUP, SEG-S, FC).
-        subject: name of the participant column.
-
-    Returns:
-        The complete subjects x conditions table and the notes on what was averaged or dropped.
-
-    Raises:
-        ConfigError: missing columns, a non-numeric or infinite dv, empty labels, fewer than 2 conditions, or fewer
-            than :data:`MIN_SUBJECTS` subjects with a value for every condition.
-    """
+def _check_columns(df: pd.DataFrame, dv: str, within: str, subject: str) -> None:
+    """Refuse anything but a non-empty DataFrame holding three distinct, named columns."""
     if not isinstance(df, pd.DataFrame):
         raise ConfigError(
             f"expected a pandas DataFrame in long format (one row per measurement), got {type(df).__name__}"
@@ -70,10 +53,12 @@ def to_wide(df: pd.DataFrame, dv: str, within: str, subject: str) -> tuple[pd.Da
         )
     if df.shape[0] == 0:
         raise ConfigError("the data have no rows; add one row per subject, condition and measurement")
+
+
+def _labelled(df: pd.DataFrame, dv: str, within: str, subject: str) -> pd.DataFrame:
+    """The columns ``subject``, ``condition`` and ``y`` of ``df``, the labels as one-line strings (none empty)."""
     data = df.loc[:, [subject, within, dv]].reset_index(drop=True)
     data.columns = ["subject", "condition", "y"]
-    notes: list[str] = []
-
     for col, role, name in (("subject", "subject", subject), ("condition", "condition", within)):
         empty = np.flatnonzero(data[col].isna().to_numpy())
         if empty.size:
@@ -82,7 +67,11 @@ def to_wide(df: pd.DataFrame, dv: str, within: str, subject: str) -> tuple[pd.Da
             )
     data["subject"] = data["subject"].map(lambda v: _one_line(str(v)))
     data["condition"] = data["condition"].map(lambda v: _one_line(str(v)))
+    return data
 
+
+def _numeric(data: pd.DataFrame, dv: str, notes: list[str]) -> pd.DataFrame:
+    """``data`` with ``y`` as floats: non-numbers and infinities refused, empty rows dropped (and noted)."""
     raw = data["y"]
     blank = raw.map(lambda v: isinstance(v, str) and not v.strip()).to_numpy(dtype=bool)
     raw = raw.mask(blank)
@@ -105,7 +94,11 @@ def to_wide(df: pd.DataFrame, dv: str, within: str, subject: str) -> tuple[pd.Da
         data = data.drop(index=data.index[empty])
         if data.shape[0] == 0:
             raise ConfigError(f"column '{dv}' has no values; fill it in")
+    return data
 
+
+def _cell_means(data: pd.DataFrame, within: str, notes: list[str]) -> tuple[pd.DataFrame, list[Any]]:
+    """The subjects x conditions table of cell means (repeated rows averaged, and noted) and the conditions."""
     conditions = list(pd.unique(data["condition"]))
     if len(conditions) < 2:
         raise ConfigError(
@@ -123,8 +116,11 @@ def to_wide(df: pd.DataFrame, dv: str, within: str, subject: str) -> tuple[pd.Da
             f"averaged {int(repeated.sum())} rows into {len(repeated)} subject/condition cell(s) that had more than "
             f"one row (e.g. repeated trials): {', '.join(cells[:8])}" + (" ..." if len(cells) > 8 else "")
         )
-    wide = grouped.mean().unstack("condition").reindex(index=subjects, columns=conditions)
+    return grouped.mean().unstack("condition").reindex(index=subjects, columns=conditions), conditions
 
+
+def _complete(wide: pd.DataFrame, conditions: list[Any], notes: list[str]) -> pd.DataFrame:
+    """``wide`` without the subjects that lack a condition (noted); at least :data:`MIN_SUBJECTS` must remain."""
     incomplete = wide.index[wide.isna().any(axis=1)]
     if len(incomplete):
         detail = [f"{s} (missing {', '.join(c for c in conditions if pd.isna(wide.loc[s, c]))})" for s in incomplete]
@@ -144,6 +140,33 @@ def to_wide(df: pd.DataFrame, dv: str, within: str, subject: str) -> tuple[pd.Da
         raise ConfigError(
             f"only {wide.shape[0]} subject(s) in the data, need at least {MIN_SUBJECTS} (Shapiro-Wilk's minimum)"
         )
+    return wide
+
+
+def to_wide(df: pd.DataFrame, dv: str, within: str, subject: str) -> tuple[pd.DataFrame, list[str]]:
+    """Validate long-format study data and reshape it to one row per subject and one column per condition.
+
+    Conditions and subjects keep their order of first appearance; labels become strings. Rows are referred to by
+    their 1-based position in ``df`` (for a CSV, the line number minus the header line).
+
+    Args:
+        df: long-format data, one row per measurement.
+        dv: name of the numeric dependent-variable column (e.g. completion time [s]).
+        within: name of the condition column (e.g. control mode: SUP, SEG-S, FC).
+        subject: name of the participant column.
+
+    Returns:
+        The complete subjects x conditions table and the notes on what was averaged or dropped.
+
+    Raises:
+        ConfigError: missing columns, a non-numeric or infinite dv, empty labels, fewer than 2 conditions, or fewer
+            than :data:`MIN_SUBJECTS` subjects with a value for every condition.
+    """
+    _check_columns(df, dv, within, subject)
+    notes: list[str] = []
+    data = _numeric(_labelled(df, dv, within, subject), dv, notes)
+    wide, conditions = _cell_means(data, within, notes)
+    wide = _complete(wide, conditions, notes)
     wide.index.name, wide.columns.name = subject, within
     return wide.astype(np.float64), notes
 
