@@ -26,6 +26,9 @@ from cosurgeon.study.calibration import (
     fc_summary,
     load_calibration,
 )
+from cosurgeon.study.calibration import simulation as cal_simulation
+from cosurgeon.study.calibration.result import _SHIPPED
+from cosurgeon.study.calibration.targets import _target
 
 THETA = {"pause_scale": 2.0, "movement_scale": 1.5, "perception_scale": 0.5, "clutch_scale": 3.0}
 
@@ -126,7 +129,7 @@ def _fake_simulator(protocol: str, theta: dict[str, float], seed: int, people: i
 def test_the_inference_recovers_a_known_answer(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     """NPE on a simulator with a known answer: the posterior puts the truth inside its 90 % interval and narrows
     the identifiable direction well below the prior's width. Runs in this process (one worker) with the fake."""
-    monkeypatch.setattr(cal, "simulate_fc", _fake_simulator)
+    monkeypatch.setattr(cal_simulation, "simulate_fc", _fake_simulator)
     truth = {"pause_scale": 4.0, "movement_scale": 1.2, "perception_scale": 1.0, "clutch_scale": 1.0}
     sims = _fake_simulator("dvrk", truth, seed=123, people=20)
     x_true = fc_summary("dvrk", sims)
@@ -153,7 +156,7 @@ def test_a_rerun_resumes_from_the_cache(monkeypatch: pytest.MonkeyPatch, tmp_pat
         calls.append(1)
         return _fake_simulator(*args, **kw)
 
-    monkeypatch.setattr(cal, "simulate_fc", counting)
+    monkeypatch.setattr(cal_simulation, "simulate_fc", counting)
     cfg = CalibrationConfig("dvrk", simulations=12, people=2, check_draws=1, check_people=1, posterior_samples=50)
     cache = tmp_path / "sims.jsonl"
     cal.calibrate(cfg, LocalBackend(workers=1), cache)
@@ -217,7 +220,7 @@ def test_the_shipped_calibrations_load(protocol: str) -> None:
 
 
 def test_every_shipped_calibration_loads_and_names_its_own_file() -> None:
-    files = sorted(cal._SHIPPED.glob("*.json"))
+    files = sorted(_SHIPPED.glob("*.json"))
     assert {f.name for f in files} >= set(cal.DEFAULT_CALIBRATIONS.values()) | {"simulation.json"}
     for f in files:
         c = load_calibration(f)
@@ -244,7 +247,7 @@ def test_cli_bad_input_is_one_line(argv: list[str], msg: str, capsys: pytest.Cap
 
 
 def test_the_block_reading_divides_the_simulation_studys_times_by_three() -> None:
-    t = cal._target("simulation", "block")
+    t = _target("simulation", "block")
     assert t.values[:2] == pytest.approx((305.9 / 3, 92.7 / 3)) and t.values[2:] == FC_TARGETS["simulation"].values[2:]
     with pytest.raises(Exception, match="simulation protocol only"):
         CalibrationConfig("dvrk", reading="block")
@@ -253,7 +256,7 @@ def test_the_block_reading_divides_the_simulation_studys_times_by_three() -> Non
 
 
 def test_the_block_total_reading_keeps_the_papers_values_and_is_the_simulation_protocols_only() -> None:
-    t = cal._target("simulation", "block-total")
+    t = _target("simulation", "block-total")
     assert t.values == FC_TARGETS["simulation"].values and "failed attempts included" in t.reading
     with pytest.raises(Exception, match="simulation protocol only"):
         CalibrationConfig("dvrk", reading="block-total")
@@ -298,7 +301,7 @@ def test_block_total_calibrations_do_not_reuse_per_attempt_simulations(monkeypat
         designs.append(int(kw.get("until_successes", 0)))
         return _fake_simulator(*args, **kw)
 
-    monkeypatch.setattr(cal, "simulate_fc", recording)
+    monkeypatch.setattr(cal_simulation, "simulate_fc", recording)
     cache = tmp_path / "sims.jsonl"
     base = {"simulations": 8, "people": 2, "check_draws": 1, "check_people": 1, "posterior_samples": 50}
     cal.calibrate(CalibrationConfig("simulation", **base), LocalBackend(workers=1), cache)
@@ -322,7 +325,7 @@ def test_sequential_rounds_simulate_near_the_data_and_resume(monkeypatch: pytest
         drawn.append(theta["perception_scale"])
         return _fake_simulator(protocol, theta, seed, **kw)
 
-    monkeypatch.setattr(cal, "simulate_fc", recording)
+    monkeypatch.setattr(cal_simulation, "simulate_fc", recording)
     truth = {"pause_scale": 4.0, "movement_scale": 1.2, "perception_scale": 1.0, "clutch_scale": 1.0}
     x_true = fc_summary("dvrk", _fake_simulator("dvrk", truth, seed=123, people=20))
     monkeypatch.setitem(
