@@ -19,7 +19,7 @@ from cosurgeon.study.calibration.knobs import _KNOB_NAMES, _prior_draws
 from cosurgeon.study.calibration.npe import _npe, _posterior_samples, _require_sbi
 from cosurgeon.study.calibration.result import Calibration
 from cosurgeon.study.calibration.simulation import _design, _sim_call
-from cosurgeon.study.calibration.targets import _target
+from cosurgeon.study.calibration.targets import FCTarget, _target
 
 if TYPE_CHECKING:
     from cosurgeon.backend import Backend
@@ -89,6 +89,80 @@ def _read_cache(path: Path | None, protocol: str, design: str = "attempts") -> d
     return out
 
 
+class _Simulations:
+    """A calibration's simulations by index: those found in the cache, and each new one as it lands (appended to
+    the cache and reported to ``progress``)."""
+
+    def __init__(self, config: CalibrationConfig, target: FCTarget, cache: Path | None,
+                 progress: Callable[[int, int], None] | None) -> None:  # fmt: skip
+        self.config, self.target, self.cache, self.progress = config, target, cache, progress
+        self.total = config.simulations * config.rounds
+        self.done = _read_cache(cache, config.protocol, _design(config.reading))
+
+    def keep(self, rec: dict[str, Any]) -> None:
+        """Record a finished simulation (and append it to the cache)."""
+        done, cache, total = self.done, self.cache, self.total
+        done[int(rec["index"])] = rec
+        if cache is not None:
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            with cache.open("a") as f:
+                f.write(json.dumps({"protocol": self.config.protocol, **rec}, allow_nan=True) + "\n")
+        if self.progress is not None:
+            self.progress(len([i for i in done if i < total]), total)
+
+    def training_set(self, upto: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Parameters, statistics and round of the simulations ``0..upto-1`` with finite statistics."""
+        n, done, target = self.config.simulations, self.done, self.target
+        recs = [done[i] for i in range(upto)]
+        x = np.array([[r["stats"][s] for s in target.stats] for r in recs], dtype=float)
+        th = np.array([[r["theta"][k] for k in _KNOB_NAMES] for r in recs], dtype=float)
+        rounds = np.arange(upto) // n
+        ok = np.all(np.isfinite(x), axis=1)
+        if ok.sum() < 8:
+            raise CosurgeonError(
+                f"only {int(ok.sum())} of {upto} calibration simulations gave finite FC statistics; "
+                "raise --simulations or --people"
+            )
+        return th[ok], x[ok], rounds[ok]
+
+    def run_round(self, be: Backend, r: int, x_obs: np.ndarray) -> None:
+        """Simulate what round ``r`` still lacks. Round 0 draws from the prior; round r > 0 from the posterior of
+        rounds 0..r-1 (sequential NPE)."""
+        config, done = self.config, self.done
+        n = config.simulations
+        fn = _sim_call(config.protocol, config.people, config.attempts, config.reading)
+        seeds = [int(s) for s in np.random.SeedSequence([config.seed, 11] + ([r] if r else [])).generate_state(n)]
+        have = {i for i in range(r * n, (r + 1) * n) if i in done and done[i].get("seed") == seeds[i - r * n]}
+        if len(have) == n:
+            return
+        if r == 0:
+            thetas = _prior_draws(n, config.seed)
+        else:
+            th, x, rounds = self.training_set(r * n)
+            thetas = _npe(th, x, rounds, x_obs, config.seed + r).sample(n)
+        todo = [(r * n + j, [float(v) for v in thetas[j]], seeds[j]) for j in range(n) if r * n + j not in have]
+        for item in todo:
+            done.pop(item[0], None)
+        be.map(fn, todo, desc=f"calibrate {config.protocol}" + (f", round {r + 1}" if config.rounds > 1 else ""),
+               on_result=lambda _i, rec: self.keep(rec))  # fmt: skip
+
+
+def _posterior_check(be: Backend, config: CalibrationConfig, post: dict[str, list[float]]) -> list[dict[str, Any]]:
+    """Posterior predictive check: FC simulated again at ``config.check_draws`` posterior draws, with fresh
+    participants."""
+    m = len(post[_KNOB_NAMES[0]])
+    check_theta = [
+        {k: post[k][i] for k in _KNOB_NAMES}
+        for i in np.random.default_rng([config.seed, 13]).choice(m, config.check_draws, replace=False)
+    ]
+    check_seeds = [int(s) for s in np.random.SeedSequence([config.seed, 17]).generate_state(config.check_draws)]
+    items = [(i, [t[k] for k in _KNOB_NAMES], s) for i, (t, s) in enumerate(zip(check_theta, check_seeds,
+                                                                              strict=True))]  # fmt: skip
+    check: list[dict[str, Any]] = be.map(_sim_call(config.protocol, config.check_people, config.attempts,
+                                                   config.reading), items, desc=f"check {config.protocol}")  # fmt: skip
+    return check
+
+
 def calibrate(
     config: CalibrationConfig,
     backend: Backend | None = None,
@@ -115,70 +189,22 @@ def calibrate(
     _require_sbi()
     started = time.time()
     target = _target(config.protocol, config.reading)
-    n = config.simulations
-    total = n * config.rounds
+    sims = _Simulations(config, target, cache, progress)
+    total = sims.total
     x_obs = np.array(target.values)
-    done = _read_cache(cache, config.protocol, _design(config.reading))
-
-    def keep(rec: dict[str, Any]) -> None:
-        done[int(rec["index"])] = rec
-        if cache is not None:
-            cache.parent.mkdir(parents=True, exist_ok=True)
-            with cache.open("a") as f:
-                f.write(json.dumps({"protocol": config.protocol, **rec}, allow_nan=True) + "\n")
-        if progress is not None:
-            progress(len([i for i in done if i < total]), total)
-
-    def training_set(upto: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        recs = [done[i] for i in range(upto)]
-        x = np.array([[r["stats"][s] for s in target.stats] for r in recs], dtype=float)
-        th = np.array([[r["theta"][k] for k in _KNOB_NAMES] for r in recs], dtype=float)
-        rounds = np.arange(upto) // n
-        ok = np.all(np.isfinite(x), axis=1)
-        if ok.sum() < 8:
-            raise CosurgeonError(
-                f"only {int(ok.sum())} of {upto} calibration simulations gave finite FC statistics; "
-                "raise --simulations or --people"
-            )
-        return th[ok], x[ok], rounds[ok]
-
     own = backend is None
     be = backend or make_backend("local")
     try:
-        fn = _sim_call(config.protocol, config.people, config.attempts, config.reading)
         for r in range(config.rounds):
-            # Round 0 draws from the prior; round r > 0 from the posterior of rounds 0..r-1 (sequential NPE).
-            seeds = [int(s) for s in np.random.SeedSequence([config.seed, 11] + ([r] if r else [])).generate_state(n)]
-            have = {i for i in range(r * n, (r + 1) * n) if i in done and done[i].get("seed") == seeds[i - r * n]}
-            if len(have) == n:
-                continue
-            if r == 0:
-                thetas = _prior_draws(n, config.seed)
-            else:
-                th, x, rounds = training_set(r * n)
-                thetas = _npe(th, x, rounds, x_obs, config.seed + r).sample(n)
-            todo = [(r * n + j, [float(v) for v in thetas[j]], seeds[j]) for j in range(n) if r * n + j not in have]
-            for item in todo:
-                done.pop(item[0], None)
-            be.map(fn, todo, desc=f"calibrate {config.protocol}" + (f", round {r + 1}" if config.rounds > 1 else ""),
-                   on_result=lambda _i, rec: keep(rec))  # fmt: skip
-        th, x, rounds = training_set(total)
+            sims.run_round(be, r, x_obs)
+        th, x, rounds = sims.training_set(total)
         ok_count = len(th)
         if config.rounds == 1:
             samples = _posterior_samples(th, x, x_obs, config.posterior_samples, config.seed)
         else:
             samples = _npe(th, x, rounds, x_obs, config.seed).sample(config.posterior_samples)
         post = {k: [float(v) for v in samples[:, j]] for j, k in enumerate(_KNOB_NAMES)}
-        # Posterior predictive check: FC simulated again at posterior draws, with fresh participants.
-        check_theta = [
-            {k: post[k][i] for k in _KNOB_NAMES}
-            for i in np.random.default_rng([config.seed, 13]).choice(len(samples), config.check_draws, replace=False)
-        ]
-        check_seeds = [int(s) for s in np.random.SeedSequence([config.seed, 17]).generate_state(config.check_draws)]
-        items = [(i, [t[k] for k in _KNOB_NAMES], s) for i, (t, s) in enumerate(zip(check_theta, check_seeds,
-                                                                                  strict=True))]  # fmt: skip
-        check = be.map(_sim_call(config.protocol, config.check_people, config.attempts, config.reading), items,
-                       desc=f"check {config.protocol}")  # fmt: skip
+        check = _posterior_check(be, config, post)
     finally:
         if own:
             be.close()
