@@ -148,6 +148,70 @@ def _pair_p(result: Mapping[str, Any], a: str, b: str) -> float:
     return float("nan")
 
 
+def _pool(
+    means: Mapping[Any, Mapping[str, float]], pairs: Sequence[tuple[str, str]]
+) -> tuple[list[str], list[Any], np.ndarray]:
+    """The modes of the comparisons, the pool's participants with a value in each, and those values (people, modes).
+
+    Raises:
+        ConfigError: a mode the pool lacks.
+        CosurgeonError: fewer than 3 complete participants.
+    """
+    modes = sorted({m for pair in pairs for m in pair})
+    complete = {p: v for p, v in means.items() if all(m in v for m in modes)}
+    have = sorted({m for v in means.values() for m in v})
+    missing = [m for m in modes if m not in have]
+    if missing:
+        raise ConfigError(f"the pool has no {', '.join(missing)} trials (it has {', '.join(have) or 'none'})")
+    if len(complete) < 3:
+        raise CosurgeonError(
+            f"only {len(complete)} participants of the pool have a value in every mode of {', '.join(modes)}; "
+            "simulate a larger pool (--pool)"
+        )
+    ids = list(complete)
+    return modes, ids, np.array([[complete[p][m] for m in modes] for p in ids])
+
+
+def _detections(
+    values: np.ndarray,
+    modes: list[str],
+    participants: Sequence[int],
+    repeats: int,
+    pairs: Sequence[tuple[str, str]],
+    alpha: float,
+    seed: int,
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict[str, int]]:
+    """Draw ``repeats`` studies of each size from the pool and analyse each: per pair, the detections and the
+    detections with the mode's mean below the control's at each size, and how often each path was taken."""
+    import pandas as pd
+
+    from cosurgeon.study.stats import analyze
+
+    rng = np.random.default_rng(seed)
+    keys = [f"{a}-{b}" for a, b in pairs]
+    hits = {k: np.zeros(len(participants), int) for k in keys}
+    same = {k: np.zeros(len(participants), int) for k in keys}
+    paths = {"parametric": 0, "nonparametric": 0}
+    for j, n in enumerate(int(x) for x in participants):
+        for _ in range(repeats):
+            pick = rng.integers(len(values), size=n)
+            cells = [(f"s{i}", m, values[k, c]) for i, k in enumerate(pick) for c, m in enumerate(modes)]
+            long = pd.DataFrame(cells, columns=["subject", "mode", "y"])
+            try:
+                res = analyze(long, "y", "mode", "subject", alpha=alpha)
+            except CosurgeonError:
+                continue  # a degenerate draw (e.g. constant values): not detected
+            paths[res["path"]] += 1
+            for (a, b), key in zip(pairs, keys, strict=True):
+                p = _pair_p(res, a, b)
+                if math.isfinite(p) and p < alpha:
+                    hits[key][j] += 1
+                    ia, ib = modes.index(a), modes.index(b)
+                    if values[pick, ia].mean() < values[pick, ib].mean():
+                        same[key][j] += 1
+    return hits, same, paths
+
+
 def power_curve(
     means: Mapping[Any, Mapping[str, float]],
     participants: Sequence[int],
@@ -171,10 +235,7 @@ def power_curve(
     Raises:
         ConfigError: a size below 3, no repeats, a bad alpha, or a mode the pool lacks.
     """
-    import pandas as pd
     from scipy.stats import binomtest
-
-    from cosurgeon.study.stats import analyze
 
     if not participants or any(int(n) < 3 for n in participants):
         raise ConfigError(
@@ -184,42 +245,10 @@ def power_curve(
         raise ConfigError(f"repeats must be at least 1, got {repeats}")
     if not 0.0 < alpha < 1.0:
         raise ConfigError(f"alpha must be between 0 and 1, got {alpha}")
-    modes = sorted({m for pair in pairs for m in pair})
-    complete = {p: v for p, v in means.items() if all(m in v for m in modes)}
-    have = sorted({m for v in means.values() for m in v})
-    missing = [m for m in modes if m not in have]
-    if missing:
-        raise ConfigError(f"the pool has no {', '.join(missing)} trials (it has {', '.join(have) or 'none'})")
-    if len(complete) < 3:
-        raise CosurgeonError(
-            f"only {len(complete)} participants of the pool have a value in every mode of {', '.join(modes)}; "
-            "simulate a larger pool (--pool)"
-        )
-    ids = list(complete)
-    values = np.array([[complete[p][m] for m in modes] for p in ids])
-    rng = np.random.default_rng(seed)
+    modes, ids, values = _pool(means, pairs)
     keys = [f"{a}-{b}" for a, b in pairs]
-    hits = {k: np.zeros(len(participants), int) for k in keys}
-    same = {k: np.zeros(len(participants), int) for k in keys}
+    hits, same, paths = _detections(values, modes, participants, repeats, pairs, alpha, seed)
     notes: list[str] = []
-    paths = {"parametric": 0, "nonparametric": 0}
-    for j, n in enumerate(int(x) for x in participants):
-        for _ in range(repeats):
-            pick = rng.integers(len(ids), size=n)
-            cells = [(f"s{i}", m, values[k, c]) for i, k in enumerate(pick) for c, m in enumerate(modes)]
-            long = pd.DataFrame(cells, columns=["subject", "mode", "y"])
-            try:
-                res = analyze(long, "y", "mode", "subject", alpha=alpha)
-            except CosurgeonError:
-                continue  # a degenerate draw (e.g. constant values): not detected
-            paths[res["path"]] += 1
-            for (a, b), key in zip(pairs, keys, strict=True):
-                p = _pair_p(res, a, b)
-                if math.isfinite(p) and p < alpha:
-                    hits[key][j] += 1
-                    ia, ib = modes.index(a), modes.index(b)
-                    if values[pick, ia].mean() < values[pick, ib].mean():
-                        same[key][j] += 1
     total = paths["parametric"] + paths["nonparametric"]
     if total:
         notes.append(f"the pipeline took the parametric path in {paths['parametric'] / total:.0%} of drawn studies")
