@@ -6,14 +6,21 @@ from __future__ import annotations
 import base64
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cosurgeon.errors import optional_imports
 from cosurgeon.study.protocol import CONDITIONS
 from cosurgeon.study.report.definitions import _COLOURS, _INPUTS, DVS
 
+if TYPE_CHECKING:
+    import numpy as np
+    import pandas as pd
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from numpy.typing import ArrayLike
 
-def _save(fig: Any, out: Path) -> tuple[list[str], str]:
+
+def _save(fig: Figure, out: Path) -> tuple[list[str], str]:
     import matplotlib.pyplot as plt
 
     png, svg = out.with_suffix(".png"), out.with_suffix(".svg")
@@ -46,7 +53,13 @@ def _style() -> None:
 
 
 def _points_and_ci(
-    ax: Any, x: float, values: Any, colour: str, rng: Any, width: float = 0.28, ci_colour: str = "black"
+    ax: Axes,
+    x: float,
+    values: ArrayLike,
+    colour: str,
+    rng: np.random.Generator,
+    width: float = 0.28,
+    ci_colour: str = "black",
 ) -> None:
     """Each value as a point (jittered sideways), and the mean with its bootstrap 95 % CI beside them."""
     import numpy as np
@@ -85,14 +98,14 @@ def _points_and_ci(
         ax.plot(x + width / 2 + 0.04, ci.mean, "o", color=ci_colour, mec="black", mew=0.6, ms=4, zorder=3)
 
 
-def _mode_axis(ax: Any, modes: list[str], label: str) -> None:
+def _mode_axis(ax: Axes, modes: list[str], label: str) -> None:
     ax.set_xticks(range(len(modes)), [m.upper() for m in modes])
     ax.set_xlim(-0.6, len(modes) - 0.4)
     ax.set_ylabel(label)
     ax.grid(alpha=0.25, axis="y", lw=0.6)
 
 
-def _modes_figure(per: Any, modes: list[str], completion: dict[str, Any], out: Path) -> tuple[list[str], str]:
+def _modes_figure(per: pd.DataFrame, modes: list[str], completion: dict[str, Any], out: Path) -> tuple[list[str], str]:
     import matplotlib.pyplot as plt
     import numpy as np
 
@@ -123,7 +136,7 @@ def _modes_figure(per: Any, modes: list[str], completion: dict[str, Any], out: P
     return _save(fig, out / "modes")
 
 
-def _conditions_figure(cond: Any, modes: list[str], out: Path) -> tuple[list[str], str]:
+def _conditions_figure(cond: pd.DataFrame, modes: list[str], out: Path) -> tuple[list[str], str]:
     import matplotlib.pyplot as plt
     import numpy as np
     from matplotlib.lines import Line2D
@@ -163,7 +176,9 @@ def _conditions_figure(cond: Any, modes: list[str], out: Path) -> tuple[list[str
     return _save(fig, out / "conditions")
 
 
-def _completion_figure(frame: Any, modes: list[str], completion: dict[str, Any], out: Path) -> tuple[list[str], str]:
+def _completion_figure(
+    frame: pd.DataFrame, modes: list[str], completion: dict[str, Any], out: Path
+) -> tuple[list[str], str]:
     import matplotlib.pyplot as plt
     import numpy as np
 
