@@ -1,4 +1,4 @@
-"""study/report.py beyond the headline numbers: agent rescues, the statistics table, and what it says when it cannot."""
+"""study/report/ beyond the headline numbers: agent rescues, the statistics table, and what it says when it cannot."""
 
 from __future__ import annotations
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import html
 import json
 import math
+from collections.abc import Callable
 from typing import Any
 
 from cosurgeon.study.report.definitions import BLOCK_DV, DVS
@@ -61,33 +62,36 @@ def _ratio_rows(ratios: dict[str, dict[str, Any]]) -> str:
     return "".join(ratio_rows)
 
 
+def _mode_table(
+    by_mode: dict[str, Any], heads: tuple[str, ...], cells: Callable[[dict[str, Any]], tuple[Any, ...]], empty: str
+) -> str:
+    """A table of one row per mode (the mode, then the ``cells`` of its entry) under ``heads``; ``empty`` if none."""
+    if not by_mode:
+        return empty
+    head = "".join(f"<th>{h}</th>" for h in ("mode", *heads))
+    rows = "".join(
+        f"<tr><td>{m.upper()}</td>" + "".join(f"<td>{c}</td>" for c in cells(e)) + "</tr>" for m, e in by_mode.items()
+    )
+    return f"<table><tr>{head}</tr>{rows}</table>"
+
+
 def _obstacle_html(obstacles: dict[str, Any]) -> str:
     """The obstacle-interaction table, or a line saying there were no physical-obstacle trials."""
-    obst = [
-        f"<tr><td>{m.upper()}</td><td>{o['trials']}</td><td>{o['trials_with_contact']}</td>"
-        f"<td>{_fmt(o['likelihood'])}</td><td>{o['contacts']}</td></tr>"
-        for m, o in obstacles.items()
-    ]
-    return (
-        "<table><tr><th>mode</th><th>physical-obstacle trials</th><th>with a contact</th><th>likelihood</th>"
-        f"<th>contacts</th></tr>{''.join(obst)}</table>"
-        if obst
-        else "<p>No trials with the physical obstacle.</p>"
+    return _mode_table(
+        obstacles,
+        ("physical-obstacle trials", "with a contact", "likelihood", "contacts"),
+        lambda o: (o["trials"], o["trials_with_contact"], _fmt(o["likelihood"]), o["contacts"]),
+        "<p>No trials with the physical obstacle.</p>",
     )
 
 
 def _rescue_html(rescues: dict[str, Any]) -> str:
     """The table of the human against the agent alone, or a line saying none were stored."""
-    rescue_rows = [
-        f"<tr><td>{m.upper()}</td><td>{r['trials']}</td><td>{r['agent_alone']}</td><td>{r['shared']}</td>"
-        f"<td>{r['rescued']}</td><td>{r['lost']}</td></tr>"
-        for m, r in rescues.items()
-    ]
-    return (
-        "<table><tr><th>mode</th><th>trials</th><th>agent alone succeeded</th><th>with the human</th>"
-        f"<th>rescued by the human</th><th>lost by the human</th></tr>{''.join(rescue_rows)}</table>"
-        if rescue_rows
-        else "<p>No agent-alone outcomes stored (run the study with --agent-alone).</p>"
+    return _mode_table(
+        rescues,
+        ("trials", "agent alone succeeded", "with the human", "rescued by the human", "lost by the human"),
+        lambda r: (r["trials"], r["agent_alone"], r["shared"], r["rescued"], r["lost"]),
+        "<p>No agent-alone outcomes stored (run the study with --agent-alone).</p>",
     )
 
 
