@@ -52,6 +52,11 @@ def _style() -> None:
     )
 
 
+def _caption(fig: Figure, y: float, text: str) -> None:
+    """A small grey note centred under the figure, at height ``y`` (figure fraction, below 0: under the axes)."""
+    fig.text(0.5, y, text, ha="center", fontsize=7, color="#444")
+
+
 def _points_and_ci(
     ax: Axes,
     x: float,
@@ -123,14 +128,11 @@ def _modes_figure(per: pd.DataFrame, modes: list[str], completion: dict[str, Any
         if dv == "completion_time":  # the censored trials, counted under each mode
             labels = [f"{m.upper()}\n{completion[m]['timeouts']}/{completion[m]['trials']} t/o" for m in modes]
             ax.set_xticks(range(len(modes)), labels)
-    fig.text(
-        0.5,
+    _caption(
+        fig,
         -0.01,
         "Points: participants (mean of their test trials under the mode). Black: mean and bootstrap 95 % CI. "
         "t/o: timed-out trials, censored, so not in (a).",
-        ha="center",
-        fontsize=7,
-        color="#444",
     )
     fig.tight_layout()
     return _save(fig, out / "modes")
@@ -163,14 +165,11 @@ def _conditions_figure(cond: pd.DataFrame, modes: list[str], out: Path) -> tuple
             ax.set_ylim(bottom=0)
     handles = [Line2D([], [], ls="", marker="o", color=_COLOURS.get(m, "grey"), label=m.upper(), ms=5) for m in modes]
     fig.legend(handles=handles, loc="upper center", frameon=False, ncols=len(modes), bbox_to_anchor=(0.5, 1.06))
-    fig.text(
-        0.5,
+    _caption(
+        fig,
         -0.02,
         "co/cw: close peg with/without obstacle, fo/fw: far peg with/without. Light points: participants; dark: mean "
         "and bootstrap 95 % CI.",
-        ha="center",
-        fontsize=7,
-        color="#444",
     )
     fig.tight_layout()
     return _save(fig, out / "conditions")
@@ -250,14 +249,11 @@ def _questionnaire_figures(
             ax.set_ylim(-0.3, PAPER_TLX_MAX + 0.3)
         axes[0].set_ylabel(f"rating (0..{PAPER_TLX_MAX})")
         people = max(len(v) for s in PAPER_TLX_SCALES for v in by_scale[s].values())
-        fig.text(
-            0.5,
+        _caption(
+            fig,
             -0.02,
             f"The paper's custom TLX, {people} people. Control: higher is more confident; mental, temporal, physical: "
             "higher is more effort. Black: mean and bootstrap 95 % CI.",
-            ha="center",
-            fontsize=7,
-            color="#444",
         )
         fig.tight_layout()
         f, b = _save(fig, out / "questionnaire")
