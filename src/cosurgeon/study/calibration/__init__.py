@@ -1,7 +1,7 @@
 """Calibrate the simulated surgeon on manual control (FC) only, with simulation-based inference.
 
 Manual control is the one condition of the paper's studies without an agent: it measures the person and the device
-alone. This module fits a few population-level factors of :class:`~cosurgeon.operators.simulated.SurgeonParams` to
+alone. This package fits a few population-level factors of :class:`~cosurgeon.operators.simulated.SurgeonParams` to
 the paper's FC numbers, and nothing else, so that what the calibrated surgeons then do under SUP, SEG-S and SEG-A is a
 prediction (:mod:`cosurgeon.study.predict`), not a fit.
 

@@ -4,7 +4,7 @@ The paper (Sections II-D and IV-B) checks each control mode for normality with t
 normal it runs a one-way ANOVA across the modes, with Bonferroni-corrected pairwise comparisons and Fisher's least
 significant difference (LSD) test between pairs; if not, it runs a Friedman test. The one-way ANOVA treats the modes
 as independent groups, although every participant used every mode. It is kept so that the paper's analysis can be
-reproduced. Beside it this module reports the analysis that matches the design: a repeated-measures ANOVA with
+reproduced. Beside it this package reports the analysis that matches the design: a repeated-measures ANOVA with
 Mauchly's sphericity test, Greenhouse-Geisser and Huynh-Feldt corrections and paired post-hoc t-tests.
 
 Where each number comes from:
@@ -12,8 +12,9 @@ Where each number comes from:
 - scipy.stats: Shapiro-Wilk, Friedman, Wilcoxon signed-rank, paired t-test, F and chi-square tails, Helmert contrasts.
 - statsmodels: the one-way ANOVA table (OLS and ``anova_lm``), the pooled-MSE pairwise t-tests (``t_test_pairwise``:
   Fisher's LSD and its Bonferroni correction), ``AnovaRM`` and ``multipletests``.
-- this module, as documented pure functions, because neither library has them: Mauchly's test, the Greenhouse-Geisser
-  and Huynh-Feldt epsilons, Kendall's W, Cohen's d and d_z, the Wilcoxon effect size r and the percent reduction.
+- this package, as documented pure functions, because neither library has them: Mauchly's test, the Greenhouse-Geisser
+  and Huynh-Feldt epsilons (``sphericity``), Kendall's W, Cohen's d and d_z, the Wilcoxon effect size r and the percent
+  reduction (``effects``).
 
 :func:`analyze` works on long-format data (one row per measurement) and makes these choices, each recorded in the
 result's ``notes``:
