@@ -123,8 +123,6 @@ def record_demos(
     Raises:
         DemoFileError: ``out`` exists and ``overwrite`` is false, or the expert failed in more than 2 n attempts.
     """
-    from rich.progress import Progress
-
     from cosurgeon.experts.scripted import ScriptedExpert
 
     _minari()  # fail early, with the extra named, before any work
@@ -139,24 +137,7 @@ def record_demos(
         env_kwargs.update(obstacle_poses=obstacle_poses, obs_version=2)
     env = gym.make("cosurgeon/PegTransfer-v0", **env_kwargs)
     policy = _NoisyExpert(ScriptedExpert.for_env(env), action_noise)
-    episodes: list[dict[str, Any]] = []
-    buffers: list[Any] = []
-    attempts = 0
-    with Progress(disable=not progress, transient=True) as bar:
-        task = bar.add_task("recording demonstrations", total=n)
-        while len(episodes) < n:
-            if attempts >= 3 * n:
-                raise DemoFileError(f"the expert succeeded in only {len(episodes)} of {attempts} episodes")
-            ep_seed = seed + attempts
-            attempts += 1
-            recorded = _record_episode(
-                env, policy, ep_seed, None if random_starts else dict(DEFAULT_START), len(buffers)
-            )
-            if recorded is None:  # keep successful demonstrations only; the count of attempts is recorded
-                continue
-            buffers.append(recorded[0])
-            episodes.append(recorded[1])
-            bar.advance(task)
+    buffers, episodes, attempts = _record_episodes(env, policy, n, seed, random_starts, progress)
     env.close()
     config = {
         "n": n,
@@ -182,6 +163,33 @@ def record_demos(
         attempts=attempts,
         episodes=episodes,
     )
+
+
+def _record_episodes(
+    env: gym.Env[Any, Any], policy: _NoisyExpert, n: int, seed: int, random_starts: bool, progress: bool
+) -> tuple[list[Any], list[dict[str, Any]], int]:
+    """Attempts until ``n`` succeed (at most 3 n): (buffers, episode records, attempts)."""
+    from rich.progress import Progress
+
+    episodes: list[dict[str, Any]] = []
+    buffers: list[Any] = []
+    attempts = 0
+    with Progress(disable=not progress, transient=True) as bar:
+        task = bar.add_task("recording demonstrations", total=n)
+        while len(episodes) < n:
+            if attempts >= 3 * n:
+                raise DemoFileError(f"the expert succeeded in only {len(episodes)} of {attempts} episodes")
+            ep_seed = seed + attempts
+            attempts += 1
+            recorded = _record_episode(
+                env, policy, ep_seed, None if random_starts else dict(DEFAULT_START), len(buffers)
+            )
+            if recorded is None:  # keep successful demonstrations only; the count of attempts is recorded
+                continue
+            buffers.append(recorded[0])
+            episodes.append(recorded[1])
+            bar.advance(task)
+    return buffers, episodes, attempts
 
 
 def episode_buffer(

@@ -104,6 +104,21 @@ def _check_choices(
         raise ConfigError(f"unknown reward_type {reward_type!r}; use sparse or dense")
 
 
+def _check_rates(
+    layout: SceneLayout, control_dt: float, max_speed: float, max_yaw_rate: float, time_limit: float
+) -> None:
+    """One-line errors for the env's rates: positive numbers, and a control period of whole physics steps."""
+    positive = {"control_dt": control_dt, "max_speed": max_speed, "max_yaw_rate": max_yaw_rate}
+    for name, val in {**positive, "time_limit": time_limit}.items():
+        if not (math.isfinite(val) and val > 0):
+            raise ConfigError(f"{name} must be a positive number, got {val!r}")
+    ratio = control_dt / layout.timestep
+    if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+        raise ConfigError(
+            f"control_dt {control_dt} s must be a whole multiple of the physics timestep {layout.timestep} s"
+        )
+
+
 class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """Peg transfer with a simulated dVRK PSM.
 
@@ -154,21 +169,8 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obstacle_poses: str = "fixed",
     ) -> None:
         _check_choices(target, obstacle, obs_version, obstacle_poses, render_mode, reward_type)
-        positive = {
-            "control_dt": control_dt,
-            "max_speed": max_speed,
-            "max_yaw_rate": max_yaw_rate,
-            "time_limit": time_limit,
-        }
-        for name, val in positive.items():
-            if not (math.isfinite(val) and val > 0):
-                raise ConfigError(f"{name} must be a positive number, got {val!r}")
         self.layout = layout or SceneLayout()
-        ratio = control_dt / self.layout.timestep
-        if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
-            raise ConfigError(
-                f"control_dt {control_dt} s must be a whole multiple of the physics timestep {self.layout.timestep} s"
-            )
+        _check_rates(self.layout, control_dt, max_speed, max_yaw_rate, time_limit)
         self.target = target
         self.obstacle = obstacle
         self.obs_version = int(obs_version)
