@@ -138,11 +138,14 @@ def section_trials(tmp: Path) -> dict[str, str]:
 
 def section_study(tmp: Path) -> dict[str, str]:
     out: dict[str, str] = {}
-    for protocol, agent, n in (("dvrk", "tgail", 14), ("simulation", "maxent-irl", 8)):
+    runs = (("dvrk", "tgail", 14, "--no-agent-alone"), ("simulation", "maxent-irl", 8, "--no-agent-alone"),
+            ("alone", "tgail", 6, "--agent-alone"))  # fmt: skip
+    for protocol, agent, n, alone in runs:
         db = tmp / f"{protocol}.db"
         csv = tmp / f"{protocol}.csv"
-        _cli("study", "run", "--protocol", protocol, "--participants", "2", "--db", str(db), "--seed", "3",
-             "--agent", agent, "--surgeons", "calibrated", "--max-trials", str(n), "--no-agent-alone")  # fmt: skip
+        _cli("study", "run", "--protocol", "dvrk" if protocol == "alone" else protocol, "--participants", "2",
+             "--db", str(db), "--seed", "3", "--agent", agent, "--surgeons", "calibrated", "--max-trials", str(n),
+             alone)  # fmt: skip
         _cli("study", "export", "--db", str(db), "--csv", str(csv))
         with csv.open(newline="") as f:
             rows = [{k: v for k, v in row.items() if k not in STAMPS} for row in DictReader(f)]
