@@ -31,7 +31,7 @@ from cosurgeon.operators.simulated import SurgeonFactory
 from cosurgeon.provenance import package_versions
 from cosurgeon.study.metrics import kaplan_meier
 from cosurgeon.study.protocol import get_protocol
-from cosurgeon.study.runner import run_study
+from cosurgeon.study.runner import StudyRunConfig, run_study
 from cosurgeon.study.storage import StudyDB
 
 #: The earlier surgeon: no pauses, open loop, the pedal only in SEG-A and only when willing.
@@ -151,8 +151,7 @@ def main() -> None:
         if st["rerun"] or db_path is None:
             db_path = args.out / f"{i:02d}_{st['name']}.db"
             t0 = time.perf_counter()
-            run_study(
-                db_path,
+            study = StudyRunConfig(
                 proto,
                 args.participants,
                 args.seed,
@@ -164,6 +163,7 @@ def main() -> None:
                 surgeons=st["surgeon"],
                 agent_alone=False,
             )
+            run_study(db_path, study)
             wall = time.perf_counter() - t0
         else:
             wall = 0.0

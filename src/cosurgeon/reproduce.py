@@ -245,7 +245,7 @@ def _study(
     from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.control.shared import SharedControlConfig
     from cosurgeon.study.protocol import get_protocol
-    from cosurgeon.study.runner import run_study
+    from cosurgeon.study.runner import StudyRunConfig, run_study
 
     limit = get_protocol(protocol).time_limit if cfg.time_limit is None else cfg.time_limit
     sc = SharedControlConfig(time_limit=limit)
@@ -256,8 +256,7 @@ def _study(
         from cosurgeon.study.calibration import load_calibration
 
         surgeons = load_calibration(protocol).factory()
-    status = run_study(
-        db,
+    study = StudyRunConfig(
         get_protocol(protocol),
         participants,
         cfg.seed,
@@ -268,6 +267,7 @@ def _study(
         workers=cfg.workers,
         surgeons=surgeons,
     )
+    status = run_study(db, study)
     say(f"{status['trials_completed']}/{status['trials_expected']} trials in {db}")
     return status
 

@@ -15,7 +15,7 @@ from cosurgeon.operators.base import HumanCommand, OperatorContext
 from cosurgeon.operators.population import SurgeonPopulation
 from cosurgeon.operators.simulated import SimulatedSurgeon, SurgeonFactory
 from cosurgeon.study.protocol import get_protocol
-from cosurgeon.study.runner import ParticipantSource, SurgeonSource, run_study
+from cosurgeon.study.runner import ParticipantSource, StudyRunConfig, SurgeonSource, run_study
 from cosurgeon.study.storage import StudyDB
 
 CFG = SharedControlConfig(time_limit=20.0)
@@ -83,7 +83,9 @@ def _times(db_path: Path) -> dict[int, set[float]]:
 def test_the_source_gives_the_participants_and_their_operators(tmp_path: Path, workers: int) -> None:
     db = tmp_path / "s.db"
     kw: dict[str, Any] = dict(source=FakeSource(), run_one=fake_trial, agent_alone=False, workers=workers)
-    status = run_study(db, get_protocol("dvrk"), 2, seed=1, make_agent=no_agent, config=CFG, **kw)
+    status = run_study(
+        db, StudyRunConfig(get_protocol("dvrk"), 2, seed=1, make_agent=no_agent, shared_control=CFG, **kw)
+    )
     assert status["complete"] and status["trials_completed"] == 26
     assert _times(db) == {0: {10.0}, 1: {11.0}}  # every trial ran with its own participant's operator
     with StudyDB.open(db, create=False) as s:
@@ -111,7 +113,10 @@ def test_surgeons_keyword_still_picks_the_factory(tmp_path: Path) -> None:
         return fake_trial(Hand(Speed(5.0)), *args, **kw)
 
     db = tmp_path / "s.db"
-    run_study(db, get_protocol("dvrk"), 1, 0, no_agent, CFG, surgeons=factory, run_one=record, agent_alone=False)
+    run_study(
+        db,
+        StudyRunConfig(get_protocol("dvrk"), 1, 0, no_agent, CFG, surgeons=factory, run_one=record, agent_alone=False),
+    )
     assert len(seen) == 13 and set(seen) == {0.0}
     with StudyDB.open(db, create=False) as s:
         assert json.loads(s.meta()["config"])["surgeons"]["overrides"] == [["gain_adaptation", 0.0]]
@@ -121,14 +126,14 @@ def test_surgeons_keyword_still_picks_the_factory(tmp_path: Path) -> None:
 def test_a_source_is_checked(tmp_path: Path) -> None:
     args = (get_protocol("dvrk"), 2, 0, no_agent, CFG)
     with pytest.raises(ConfigError, match="not both"):
-        run_study(tmp_path / "a.db", *args, surgeons=SurgeonFactory(), source=FakeSource())
+        run_study(tmp_path / "a.db", StudyRunConfig(*args, surgeons=SurgeonFactory(), source=FakeSource()))
 
     class Short(FakeSource):
         def participants(self, study_seed: int, n: int) -> list[Speed]:
             return super().participants(study_seed, n - 1)
 
     with pytest.raises(ConfigError, match="gave 1 participants, not 2"):
-        run_study(tmp_path / "b.db", *args, source=Short(), run_one=fake_trial)
+        run_study(tmp_path / "b.db", StudyRunConfig(*args, source=Short(), run_one=fake_trial))
 
 
 def test_the_factorys_scales_are_applied_once() -> None:

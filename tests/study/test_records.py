@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from cosurgeon.study.execution import trial_record
 from cosurgeon.study.protocol import TrialSpec
 from cosurgeon.study.records import NULLABLE_COLUMNS, TRIAL_COLUMNS, TrialRecord, trials_ddl
-from cosurgeon.study.runner import _row
 from cosurgeon.study.storage import SCHEMA_VERSION, StudyDB
 
 from .test_metrics import make_result
@@ -77,23 +77,25 @@ def test_a_database_written_before_opens_and_takes_new_trials(tmp_path: Path) ->
     conn.commit()
     conn.close()
     spec = TrialSpec(0, "test", "sup", "far", "physical")
-    row = _row(0, 0, spec, 7, make_result(), "logs/t.parquet", 0.02)
+    record = trial_record(0, 0, spec, 7, make_result(), "logs/t.parquet", 0.02)
     with StudyDB.open(path, create=False) as db:
-        db.commit_trial(row, [{"kind": "grasp", "time": 1.0}])
+        db.commit_trial(record, [{"kind": "grasp", "time": 1.0}])
         (stored,) = db.trials()
-    assert stored["created_utc"] != "" and {**stored, "created_utc": ""} == row
+    assert stored["created_utc"] != "" and {**stored, "created_utc": ""} == record.row()
 
 
 def test_a_row_is_a_record_of_the_slot_the_metrics_and_the_agent_alone() -> None:
     spec = TrialSpec(3, "test", "seg-a", "close", "visual")
-    row = _row(2, 5, spec, 11, make_result(mode="seg-a"), "l.parquet", 0.02, alone=make_result(status="timeout"))
-    assert tuple(row) == TRIAL_COLUMNS  # keys in column order
-    record = TrialRecord.from_row(row)
-    assert record.row() == row and dataclasses.replace(record, created_utc="x").created_utc == "x"
+    record = trial_record(
+        2, 5, spec, 11, make_result(mode="seg-a"), "l.parquet", 0.02, alone=make_result(status="timeout")
+    )
+    row = record.row()
+    assert tuple(row) == TRIAL_COLUMNS and record.values() == tuple(row.values())  # keys and values in column order
+    assert TrialRecord.from_row(row) == record and dataclasses.replace(record, created_utc="x").created_utc == "x"
     assert (record.participant, record.trial_index, record.block, record.mode, record.seed) == (2, 5, 3, "seg-a", 11)
     assert (record.status, record.placed, record.success) == ("success", 1, 1)
     assert (record.agent_alone_placed, record.agent_alone_success) == (0, 0)
-    assert _row(2, 5, spec, 11, make_result(), "l.parquet", 0.02)["agent_alone_success"] is None  # no agent alone
+    assert trial_record(2, 5, spec, 11, make_result(), "l.parquet", 0.02).agent_alone_success is None  # no agent alone
 
 
 def test_metrics_that_do_not_fit_the_record_are_refused() -> None:

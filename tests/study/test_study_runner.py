@@ -15,7 +15,7 @@ import pytest
 from cosurgeon.control.shared import SharedControlConfig
 from cosurgeon.experts import ScriptedExpert
 from cosurgeon.study.protocol import get_protocol
-from cosurgeon.study.runner import next_slot, run_study, study_status
+from cosurgeon.study.runner import StudyRunConfig, next_slot, run_study, study_status
 from cosurgeon.study.storage import StudyDB, StudyDBError
 
 CFG = SharedControlConfig(time_limit=20.0)
@@ -102,7 +102,7 @@ def test_stored_trials_carry_the_schema_2_metrics(tmp_path: Path) -> None:
     import pandas as pd
 
     db = tmp_path / "s.db"
-    run_study(db, get_protocol("dvrk"), 1, seed=0, make_agent=agent, config=CFG, max_trials=2)
+    run_study(db, StudyRunConfig(get_protocol("dvrk"), 1, seed=0, make_agent=agent, shared_control=CFG, max_trials=2))
     with StudyDB.open(db, create=False) as s:
         rows = s.trials()
         assert s.meta()["schema_version"] == "2"
@@ -134,11 +134,13 @@ def test_study_run_takes_the_protocols_time_limit(tmp_path: Path) -> None:
 
 def test_interrupted_study_resumes_to_the_same_result(tmp_path: Path) -> None:
     p = get_protocol("dvrk")
-    straight = run_study(tmp_path / "a.db", p, 1, seed=3, make_agent=agent, config=CFG)
+    straight = run_study(tmp_path / "a.db", StudyRunConfig(p, 1, seed=3, make_agent=agent, shared_control=CFG))
     assert straight["complete"] and straight["trials_completed"] == 13
-    part = run_study(tmp_path / "b.db", p, 1, seed=3, make_agent=agent, config=CFG, max_trials=5)
+    part = run_study(
+        tmp_path / "b.db", StudyRunConfig(p, 1, seed=3, make_agent=agent, shared_control=CFG, max_trials=5)
+    )
     assert part["trials_completed"] == 5 and not part["complete"]
-    resumed = run_study(tmp_path / "b.db", p, 1, seed=3, make_agent=agent, config=CFG)
+    resumed = run_study(tmp_path / "b.db", StudyRunConfig(p, 1, seed=3, make_agent=agent, shared_control=CFG))
     assert resumed == straight
     with StudyDB.open(tmp_path / "a.db") as a, StudyDB.open(tmp_path / "b.db") as b:
         ta, tb = a.trials(), b.trials()
@@ -146,7 +148,10 @@ def test_interrupted_study_resumes_to_the_same_result(tmp_path: Path) -> None:
         assert [{k: t[k] for k in keys} for t in ta] == [{k: t[k] for k in keys} for t in tb]
         assert all((tmp_path / t["log_path"]).is_file() for t in tb)
     with pytest.raises(StudyDBError, match="resume it with the same"):
-        run_study(tmp_path / "b.db", get_protocol("simulation"), 1, seed=3, make_agent=agent, config=CFG)
+        run_study(
+            tmp_path / "b.db",
+            StudyRunConfig(get_protocol("simulation"), 1, seed=3, make_agent=agent, shared_control=CFG),
+        )
 
 
 def test_kill_9_loses_nothing_and_duplicates_nothing(tmp_path: Path) -> None:
@@ -199,8 +204,8 @@ def test_parallel_workers_store_the_same_trials_as_one_process(tmp_path: Path) -
 
     p = get_protocol("dvrk")
     make = partial(shared_control_agent, "expert")
-    one = run_study(tmp_path / "one.db", p, 2, seed=5, make_agent=make, config=CFG, workers=1)
-    two = run_study(tmp_path / "two.db", p, 2, seed=5, make_agent=make, config=CFG, workers=2)
+    one = run_study(tmp_path / "one.db", StudyRunConfig(p, 2, seed=5, make_agent=make, shared_control=CFG, workers=1))
+    two = run_study(tmp_path / "two.db", StudyRunConfig(p, 2, seed=5, make_agent=make, shared_control=CFG, workers=2))
     assert one["complete"] and two["complete"] and one["trials_completed"] == two["trials_completed"] == 26
     keys = ("participant", "trial_index", "mode", "target", "obstacle", "seed", "success", "completion_time")
     with StudyDB.open(tmp_path / "one.db") as a, StudyDB.open(tmp_path / "two.db") as b:
@@ -239,7 +244,7 @@ def test_a_person_goes_through_the_same_runner(tmp_path: Path) -> None:
         assert len(s.questionnaires(7)) == 1
     # A simulated study cannot reuse a person's database under another design.
     with pytest.raises(StudyDBError):
-        run_study(db, get_protocol("simulation"), 1, seed=1, make_agent=agent, config=CFG)
+        run_study(db, StudyRunConfig(get_protocol("simulation"), 1, seed=1, make_agent=agent, shared_control=CFG))
 
 
 def test_person_study_cli_checks_its_arguments(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -334,7 +339,7 @@ def test_repeated_blocks_seed_each_attempt_by_block_and_attempt_so_variants_stay
             failed_sups = sum(1 for m, _ in seen[:-1] if m == "sup")
             return bad if mode == "sup" and failed_sups < sup_failures else ok
 
-        run_study(db, get_protocol("simulation"), 1, 3, agent, CFG, agent_alone=False, run_one=fake)
+        run_study(db, StudyRunConfig(get_protocol("simulation"), 1, 3, agent, CFG, agent_alone=False, run_one=fake))
         return seen
 
     quick, slow = study(tmp_path / "a.db", 0), study(tmp_path / "b.db", 2)
@@ -350,8 +355,10 @@ def test_a_study_of_some_modes_runs_the_full_studys_very_trials(tmp_path: Path, 
     trials of a SUP-only study are the full study's SUP trials (what the prediction variants rely on)."""
     cfg = SharedControlConfig(time_limit=4.0)
     full_db, sup_db = tmp_path / "full.db", tmp_path / "sup.db"
-    run_study(full_db, get_protocol(protocol), 1, 5, agent, cfg, agent_alone=False)
-    status = run_study(sup_db, get_protocol(protocol), 1, 5, agent, cfg, agent_alone=False, modes=("sup",))
+    run_study(full_db, StudyRunConfig(get_protocol(protocol), 1, 5, agent, cfg, agent_alone=False))
+    status = run_study(
+        sup_db, StudyRunConfig(get_protocol(protocol), 1, 5, agent, cfg, agent_alone=False, modes=("sup",))
+    )
     keys = ("mode", "target", "obstacle", "seed", "status", "completion_time", "hand_path")
     with StudyDB.open(full_db, create=False) as a, StudyDB.open(sup_db, create=False) as b:
         full, sup = a.trials(), b.trials()

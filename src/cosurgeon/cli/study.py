@@ -162,7 +162,7 @@ def study_run(
     from cosurgeon.backend import DEFAULT_LOCAL_WORKERS
     from cosurgeon.control.shared import SharedControlConfig
     from cosurgeon.study.protocol import get_protocol
-    from cosurgeon.study.runner import run_study
+    from cosurgeon.study.runner import StudyRunConfig, run_study
 
     cfg = SharedControlConfig(time_limit=get_protocol(protocol).time_limit if time_limit is None else time_limit)
     make_agent = functools.partial(shared_control_agent, agent)
@@ -179,8 +179,7 @@ def study_run(
             raise click.UsageError("--participant is for a person at a device; simulated studies use --participants")
         be = None if backend == "local" else backend_from_options(backend, workers, address)
         try:
-            status = run_study(
-                db_path,
+            study = StudyRunConfig(
                 get_protocol(protocol),
                 participants,
                 seed,
@@ -195,6 +194,7 @@ def study_run(
                 backend=be,
                 surgeons=factory,
             )
+            status = run_study(db_path, study)
         finally:
             if be is not None:
                 be.close()

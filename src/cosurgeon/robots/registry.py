@@ -8,7 +8,7 @@ from typing import Any
 from cosurgeon.errors import ConfigError
 from cosurgeon.robots.base import Robot
 
-__all__ = ["ROBOT_SPECS", "make_robot"]
+__all__ = ["ROBOT_SPECS", "check_robot_reachable", "make_robot"]
 
 ROBOT_SPECS = "sim | crtk:<ARM> (e.g. crtk:PSM1)"
 
@@ -46,3 +46,25 @@ def make_robot(
         arm = parse_robot_spec(spec)
         return CRTKRobot(arm, target, obstacle, control_dt, **kwargs)
     raise ConfigError(f"unknown robot {spec!r}; use {ROBOT_SPECS}")
+
+
+def check_robot_reachable(spec: str) -> None:
+    """Check, before anything runs, that the robot named by ``spec`` can be driven; nothing to check for ``"sim"``.
+
+    A ``crtk:<ARM>`` spec needs a valid arm name, ROS 1 installed and a ROS master that answers. Each failure is a
+    one-line error, so a study fails before it stores anything.
+
+    Raises:
+        ConfigError: a spec that is neither ``"sim"`` nor ``crtk:<ARM>``.
+        cosurgeon.robots.ros.RosMissingError: ROS is not installed.
+        cosurgeon.robots.ros.RosMasterError: no ROS master answers.
+    """
+    if spec == "sim":
+        return
+    from cosurgeon.robots import ros
+    from cosurgeon.robots.crtk import parse_robot_spec
+
+    parse_robot_spec(spec)
+    ros.import_rospy()
+    if not ros.master_online():
+        raise ros.RosMasterError(f"no ROS master answers at {ros.master_uri()}: start roscore (docs/dvrk.md)")

@@ -284,7 +284,7 @@ def predict(
     from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.study.calibration import load_calibration
     from cosurgeon.study.protocol import get_protocol
-    from cosurgeon.study.runner import run_study
+    from cosurgeon.study.runner import StudyRunConfig, run_study
     from cosurgeon.study.storage import StudyDB
 
     if participants < 1:
@@ -318,9 +318,10 @@ def predict(
             cfg = dataclasses.replace(base, d_min=base.d_min * v.d_scale, d_max=base.d_max * v.d_scale)
             db = out / f"predict-{protocol}-{v.name}.db"
             spec = v.agent or agent
-            run_study(db, proto, participants, seed, functools.partial(speed_scaled_agent, spec, v.speed_scale), cfg,
-                      agent_name=spec, progress=progress, surgeons=factory, agent_alone=False,
-                      backend=backend, modes=v.modes)  # fmt: skip
+            make = functools.partial(speed_scaled_agent, spec, v.speed_scale)
+            study = StudyRunConfig(proto, participants, seed, make, cfg, agent_name=spec, progress=progress,
+                                   surgeons=factory, agent_alone=False, backend=backend, modes=v.modes)  # fmt: skip
+            run_study(db, study)
         with StudyDB.open(db, create=False) as sdb:
             rows = list(sdb.trials())
         if v.modes is not None and v.name not in given:

@@ -1,7 +1,8 @@
 """One stored trial, defined once: :class:`TrialRecord` gives the ``trials`` table's DDL, its column list and its rows.
 
-The study database (:mod:`cosurgeon.study.storage`) creates the table from :func:`trials_ddl`, selects and inserts
-:data:`TRIAL_COLUMNS`, and the study runner stores :meth:`TrialRecord.row`. A column added here is added to all three;
+The study database (:mod:`cosurgeon.study.storage`) creates the table from :func:`trials_ddl`, selects
+:data:`TRIAL_COLUMNS` and inserts a record's :meth:`TrialRecord.values`; the study runner builds one record per trial,
+from the slot and the trial's :class:`~cosurgeon.study.metrics.TrialMetrics`. A column added here is added to all three;
 the metric columns must match :meth:`cosurgeon.study.metrics.TrialMetrics.row` (building a record from it fails
 otherwise). The order of the fields is the order of the table's columns in schema version 2: changing it, a name or a
 type changes the schema (bump ``SCHEMA_VERSION``).
@@ -78,8 +79,12 @@ class TrialRecord:
     """When the row was stored; the database fills it in."""
 
     def row(self) -> dict[str, Any]:
-        """The row as a dict, keys in column order."""
+        """The row as a dict, keys in column order (as :meth:`cosurgeon.study.storage.StudyDB.trials` reads it)."""
         return {c: getattr(self, c) for c in TRIAL_COLUMNS}
+
+    def values(self) -> tuple[object, ...]:
+        """The row's values in column order, as the database inserts them."""
+        return tuple(getattr(self, c) for c in TRIAL_COLUMNS)
 
     @classmethod
     def from_row(cls, row: Mapping[str, Any]) -> TrialRecord:

@@ -29,14 +29,16 @@ trial is simply run again on resume, and nothing is duplicated.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import json
 import sqlite3
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from cosurgeon.errors import ConfigError, CosurgeonError
-from cosurgeon.study.records import NULLABLE_COLUMNS, TRIAL_COLUMNS, trials_ddl
+from cosurgeon.study.records import TRIAL_COLUMNS, TrialRecord, trials_ddl
 
 __all__ = ["SCHEMA_VERSION", "TRIAL_COLUMNS", "StudyDB", "StudyDBError"]
 
@@ -183,22 +185,24 @@ class StudyDB:
         rows = self.conn.execute(q + " ORDER BY participant, trial_index", args).fetchall()
         return [dict(zip(TRIAL_COLUMNS, r, strict=True)) for r in rows]
 
-    def commit_trial(self, row: dict[str, Any], events: list[dict[str, Any]]) -> None:
-        """Insert one trial and its events in a single transaction (the unit that survives a crash)."""
-        values = [
-            _now() if c == "created_utc" else (row.get(c) if c in NULLABLE_COLUMNS else row[c]) for c in TRIAL_COLUMNS
-        ]
+    def commit_trial(self, record: TrialRecord | Mapping[str, Any], events: Sequence[Mapping[str, Any]]) -> None:
+        """Insert one trial and its events in a single transaction (the unit that survives a crash).
+
+        ``record`` is the trial's :class:`~cosurgeon.study.records.TrialRecord`, or a row as :meth:`trials` reads
+        it (e.g. a synthetic one; :meth:`TrialRecord.from_row`). Its ``created_utc`` is set to now.
+        """
+        rec = record if isinstance(record, TrialRecord) else TrialRecord.from_row(record)
         with self.conn:
             self.conn.execute(
                 f"INSERT INTO trials ({', '.join(TRIAL_COLUMNS)}) VALUES ({', '.join('?' * len(TRIAL_COLUMNS))})",
-                values,
+                dataclasses.replace(rec, created_utc=_now()).values(),
             )
             self.conn.executemany(
                 "INSERT INTO events VALUES (?, ?, ?, ?, ?)",
                 [
                     (
-                        row["participant"],
-                        row["trial_index"],
+                        rec.participant,
+                        rec.trial_index,
                         float(e.get("time", 0.0)),
                         str(e.get("kind")),
                         json.dumps({k: v for k, v in e.items() if k not in ("time", "kind")}, default=str),
