@@ -275,7 +275,7 @@ def simulate_pool(
     from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.study.calibration import load_calibration
     from cosurgeon.study.protocol import get_protocol
-    from cosurgeon.study.runner import run_study
+    from cosurgeon.study.runner import StudyRunConfig, run_study
     from cosurgeon.study.storage import StudyDB
 
     if pool < 3:
@@ -284,8 +284,7 @@ def simulate_pool(
     cal = load_calibration(calibration or protocol)
     agent = agent or ("tgail" if protocol == "dvrk" else "maxent-irl")
     config = SharedControlConfig(time_limit=proto.time_limit)
-    run_study(
-        db_path,
+    study = StudyRunConfig(
         proto,
         pool,
         seed,
@@ -297,6 +296,7 @@ def simulate_pool(
         agent_alone=False,
         backend=backend,
     )
+    run_study(db_path, study)
     with StudyDB.open(db_path, create=False) as db:
         return list(db.trials())
 
