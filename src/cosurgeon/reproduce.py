@@ -16,8 +16,8 @@ continue from their first unfinished trial):
    (:data:`PREDICT_VARIANTS`, :mod:`cosurgeon.study.predict`) with the studies' first ``predict_participants``
    people, which gives every SUP, SEG-S and SEG-A result an interval;
 7. ``report/``: one report per study (:func:`~cosurgeon.study.report.write_report`) and ``report/index.html``, which
-   puts our simulated results and the predictions beside the paper's published human results (:data:`PAPER`),
-   labelled as such.
+   puts our simulated results and the predictions beside the paper's published human results (:data:`PAPER`, from
+   :mod:`cosurgeon.study.paper`), labelled as such.
 
 The simulated people are, by default, calibrated on the paper's manual-control (FC) numbers only (the shipped
 calibrations of :mod:`cosurgeon.study.calibration`), so the other modes' results are predictions, not fits. Every
@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from cosurgeon.errors import ConfigError, CosurgeonError
+from cosurgeon.study.paper import PAPER  # the paper's numbers, here since the index page was first written
 
 if TYPE_CHECKING:
     from cosurgeon.backend import Backend
@@ -48,26 +49,6 @@ __all__ = ["PAPER", "PREDICT_VARIANTS", "ReproduceConfig", "reproduce"]
 #: (pedal use in SUP, eq. (2)'s thresholds, the agent's speed). The posterior draws (``posterior-1``, ``posterior-2``)
 #: re-run every mode and are left to ``--predict-variants`` and ``cosurgeon study predict``, for the time budget.
 PREDICT_VARIANTS: tuple[str, ...] = ("no-pedal-in-sup", "d-half", "d-double", "agent-slow", "agent-fast")
-
-#: The paper's published results (human participants), shown beside ours and never used to compute anything.
-PAPER: dict[str, Any] = {
-    "source": "Shared control in surgery (the paper in shared/paper): section II-B, III-B and the abstract",
-    "generalization": {"n": 1000, "successes": {"maxent-irl": 117, "gail": 452, "tgail": 508}},
-    "simulation_study": {
-        "participants": 8,
-        "note": "completion time: SUP faster than FC (p = 0.055), similar to SEG-S (p = 0.118); the paper gives "
-        "SEG-S 289.2 +/- 93.6 s and FC 305.9 +/- 92.7 s (printed as (sigma, mu), read here as mean +/- SD)",
-        "completion_time_s": {"seg-s": [289.2, 93.6], "fc": [305.9, 92.7]},
-        "success_rate_percent": {"sup": [69.4, 15.5], "seg-s": [74.1, 20.3], "fc": [59.7, 28.3]},
-    },
-    "dvrk_study": {
-        "participants": 20,
-        "completion_time_s": {"sup": [62.9, 13.8], "seg-a": [78.9, 19.3], "fc": [92.1, 26.0]},
-        "human_input": {"sup": [0.047, 0.029], "seg-a": [0.084, 0.037], "fc": [0.105, 0.033]},
-        "reduction_vs_fc_percent": {"completion_time": 31.7, "human_input": 60.5},
-        "note": "SEG-A succeeded in 85% of far-with-obstacle trials, the other conditions near 100%",
-    },
-}
 
 _LEARNERS = ("maxent-irl", "gail", "random-gail", "tgail")
 
@@ -308,6 +289,43 @@ def _study_backend(cfg: ReproduceConfig) -> Any:
     return make_backend("local", cfg.workers)
 
 
+def _hold_to_settings(out: Path, cfg: ReproduceConfig) -> None:
+    """Refuse a run into ``out`` that holds a reproduce run with other settings; record the settings of a new one
+    now, so that an interrupted run is also held to them when resumed.
+
+    Raises:
+        CosurgeonError: ``out/reproduce.json`` has another seed, ``retrain``, ``quick`` or ``n_demos``.
+    """
+    from cosurgeon.provenance import write_json
+
+    previous = out / "reproduce.json"
+    if previous.is_file():
+        old = json.loads(previous.read_text()).get("config", {})
+        mine = dataclasses.asdict(cfg)
+        changed = sorted(k for k in ("seed", "retrain", "quick", "n_demos") if k in old and old[k] != mine[k])
+        if changed:
+            raise CosurgeonError(
+                f"{out} holds a reproduce run with other settings ({', '.join(changed)}); pass another --out or "
+                "the same settings"
+            )
+    else:
+        write_json(previous, {"config": dataclasses.asdict(cfg), "complete": False})
+
+
+def _demonstrations(out: Path, cfg: ReproduceConfig, say: Callable[[str], None]) -> Path:
+    """The scripted expert's demonstrations in ``out/demos``: reused when there, else recorded."""
+    from cosurgeon.data.demos import load_demos, record_demos
+
+    demos = out / "demos"
+    if (demos / "demos.json").is_file():
+        trajs = load_demos(demos)  # a corrupt set fails here with the loader's message
+        say(f"reusing {len(trajs)} demonstrations in {demos}")
+    else:
+        record_demos(demos, cfg.n_demos, "far", "none", cfg.seed, progress=True)
+        say(f"recorded {cfg.n_demos} demonstrations to {demos}")
+    return demos
+
+
 def reproduce(out: Path, cfg: ReproduceConfig, say: Callable[[str], None] = print) -> dict[str, Any]:
     """Run the whole pipeline into ``out`` (see the module docstring); returns the run record.
 
@@ -321,24 +339,12 @@ def reproduce(out: Path, cfg: ReproduceConfig, say: Callable[[str], None] = prin
         counts, the study statuses and the report paths.
     """
     from cosurgeon.backend import make_backend
-    from cosurgeon.data.demos import load_demos, record_demos
     from cosurgeon.provenance import run_record, write_json
     from cosurgeon.study.report import write_report
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    previous = out / "reproduce.json"
-    if previous.is_file():
-        old = json.loads(previous.read_text()).get("config", {})
-        mine = dataclasses.asdict(cfg)
-        changed = sorted(k for k in ("seed", "retrain", "quick", "n_demos") if k in old and old[k] != mine[k])
-        if changed:
-            raise CosurgeonError(
-                f"{out} holds a reproduce run with other settings ({', '.join(changed)}); pass another --out or "
-                "the same settings"
-            )
-    else:  # recorded now, so that an interrupted run is also held to its settings when resumed
-        write_json(previous, {"config": dataclasses.asdict(cfg), "complete": False})
+    _hold_to_settings(out, cfg)
     seconds: dict[str, float] = {}
     steps = 7 if cfg.predict_participants > 0 else 6
 
@@ -347,13 +353,7 @@ def reproduce(out: Path, cfg: ReproduceConfig, say: Callable[[str], None] = prin
         return time.perf_counter()
 
     t = step(1, "demonstrations")
-    demos = out / "demos"
-    if (demos / "demos.json").is_file():
-        trajs = load_demos(demos)  # a corrupt set fails here with the loader's message
-        say(f"reusing {len(trajs)} demonstrations in {demos}")
-    else:
-        record_demos(demos, cfg.n_demos, "far", "none", cfg.seed, progress=True)
-        say(f"recorded {cfg.n_demos} demonstrations to {demos}")
+    demos = _demonstrations(out, cfg, say)
     seconds["demos"] = time.perf_counter() - t
 
     with make_backend(cfg.backend, cfg.workers, cfg.address) as backend:  # starts only if there is work
@@ -389,27 +389,16 @@ def reproduce(out: Path, cfg: ReproduceConfig, say: Callable[[str], None] = prin
 
     t = step(steps, "report")
     rdir = out / "report"
-    reports = {
-        "simulation": write_report(sim_db, rdir / "simulation"),
-        "dvrk": write_report(dvrk_db, rdir / "dvrk"),
-    }
+    reports = {"simulation": write_report(sim_db, rdir / "simulation"), "dvrk": write_report(dvrk_db, rdir / "dvrk")}
     seconds["report"] = time.perf_counter() - t
-    record = run_record(
-        "reproduce",
-        dataclasses.asdict(cfg),
-        cfg.seed,
-        seconds=seconds,
-        agents=specs,
-        generalization={n: {"successes": r["successes"], "n": r["n"]} for n, r in gen["agents"].items()},
-        studies={"simulation": sim, "dvrk": dvrk},
-        predictions=predictions,
-        paper=PAPER,
-        complete=True,
-    )
+    counts = {n: {"successes": r["successes"], "n": r["n"]} for n, r in gen["agents"].items()}
+    record = run_record("reproduce", dataclasses.asdict(cfg), cfg.seed, seconds=seconds, agents=specs,
+                        generalization=counts, studies={"simulation": sim, "dvrk": dvrk}, predictions=predictions,
+                        paper=PAPER, complete=True)  # fmt: skip
     index = rdir / "index.html"
     index.write_text(_index_html(record, gen, reports, out))
     record["report"] = str(index)
-    write_json(previous, record)
+    write_json(out / "reproduce.json", record)
     return record
 
 
@@ -442,70 +431,90 @@ def _paper_time_dv(study: str, record: dict[str, Any]) -> str:
     return "block_time" if reading == "block-total" else "completion_time"
 
 
-def _index_html(record: dict[str, Any], gen: dict[str, Any], reports: dict[str, dict[str, Any]], out: Path) -> str:
+def _generalization_rows(gen: dict[str, Any]) -> str:
+    """The generalisation table's rows: each agent's successful starts beside the paper's (Fig. 4)."""
     esc = html.escape
-    fig = out / "generalization" / "generalization.png"
-    gen_rows = []
+    rows = []
     for name, r in gen["agents"].items():
         short = Path(name).name if "/" in name else name
         paper = PAPER["generalization"]["successes"].get(short)
-        gen_rows.append(
+        rows.append(
             f"<tr><td>{esc(short)}</td><td>{r['successes']} / {r['n']}</td>"
             f"<td>{'&ndash;' if paper is None else f'{paper} / 1000'}</td></tr>"
         )
-    blocks = []
-    for study, key, dvs in (
-        ("simulation", "simulation_study", ("block_time", "completion_time", "success")),
-        ("dvrk", "dvrk_study", ("completion_time", "human_input", "success")),
-    ):
-        rep = reports[study]
-        table = rep["table"]
-        order = ("sup", "seg-s", "seg-a", "fc")
-        modes = sorted({row["mode"] for row in table if "mode" in row}, key=order.index)
-        paper = PAPER[key]
-        rows = []
-        # The paper's simulation-study times sit beside the measure its calibration read them as (the paper does
-        # not say whether they are per transfer or per block); the dVRK study timed single trials.
-        time_dv = _paper_time_dv(study, record)
-        for dv in dvs:
-            key = {time_dv: "completion_time_s", "success": "success_rate_percent"}.get(dv, dv)
-            ref = paper.get(key)  # None for the measure the paper's times are not compared with
-            label = "success rate [%]" if dv == "success" else dv.replace("_", " ")
-            for m in modes:
-                rows.append(
-                    f"<tr><td>{esc(label)}</td><td>{m.upper()}</td><td>{_mean_sd(table, dv, m)}</td>"
-                    f"<td>{_paper_cell(ref, m)}</td></tr>"
-                )
-        blocks.append(
-            f"<h2>{esc(study)} study: {rep['participants']} simulated participants</h2>"
-            f"<p><a href='{study}/report.html'>full report</a> (figures, tests, per-condition results)</p>"
-            f"<img src='data:image/png;base64,{_b64(out / 'report' / study / 'modes.png')}' style='max-width:100%'>"
-            "<table><tr><th>measure</th><th>mode</th><th>ours (simulated operators), mean &plusmn; SD</th>"
-            f"<th>paper (human participants, n = {paper['participants']})</th></tr>{''.join(rows)}</table>"
-            f"<p class='note'>Paper: {esc(str(paper.get('note', '')))}</p>"
+    return "".join(rows)
+
+
+def _study_html(
+    study: str, key: str, dvs: tuple[str, ...], rep: dict[str, Any], record: dict[str, Any], out: Path
+) -> str:
+    """One study's section: its modes figure and, per measure and mode, our mean and SD beside the paper's."""
+    esc = html.escape
+    table = rep["table"]
+    order = ("sup", "seg-s", "seg-a", "fc")
+    modes = sorted({row["mode"] for row in table if "mode" in row}, key=order.index)
+    paper = PAPER[key]
+    rows = []
+    # The paper's simulation-study times sit beside the measure its calibration read them as (the paper does
+    # not say whether they are per transfer or per block); the dVRK study timed single trials.
+    time_dv = _paper_time_dv(study, record)
+    for dv in dvs:
+        key = {time_dv: "completion_time_s", "success": "success_rate_percent"}.get(dv, dv)
+        ref = paper.get(key)  # None for the measure the paper's times are not compared with
+        label = "success rate [%]" if dv == "success" else dv.replace("_", " ")
+        for m in modes:
+            rows.append(
+                f"<tr><td>{esc(label)}</td><td>{m.upper()}</td><td>{_mean_sd(table, dv, m)}</td>"
+                f"<td>{_paper_cell(ref, m)}</td></tr>"
+            )
+    return (
+        f"<h2>{esc(study)} study: {rep['participants']} simulated participants</h2>"
+        f"<p><a href='{study}/report.html'>full report</a> (figures, tests, per-condition results)</p>"
+        f"<img src='data:image/png;base64,{_b64(out / 'report' / study / 'modes.png')}' style='max-width:100%'>"
+        "<table><tr><th>measure</th><th>mode</th><th>ours (simulated operators), mean &plusmn; SD</th>"
+        f"<th>paper (human participants, n = {paper['participants']})</th></tr>{''.join(rows)}</table>"
+        f"<p class='note'>Paper: {esc(str(paper.get('note', '')))}</p>"
+    )
+
+
+def _predictions_html(study: str, res: dict[str, Any]) -> str:
+    """One study's predictions section: per mode and metric the prediction, its interval and the paper's value."""
+    esc = html.escape
+    prow = []
+    for m, metrics in res["predictions"].items():
+        for metric, c in metrics.items():
+            if c["prediction"] is None:
+                continue
+            lo, hi = c["interval"]
+            paper = "&ndash;" if c["paper"] is None else f"{c['paper']:.3g}"
+            flag = "" if c["paper_inside_interval"] is not False else " class='warn'"
+            prow.append(f"<tr{flag}><td>{m.upper()}</td><td>{esc(metric)}</td><td>{c['prediction']:.3g}</td>"
+                        f"<td>[{lo:.3g}, {hi:.3g}]</td><td>{paper}</td></tr>")  # fmt: skip
+    median = ", ".join(f"{k} {v:.2f}" for k, v in res["calibration"]["median"].items())
+    return (
+        f"<h2>{esc(study)} study: predictions from the FC-only calibration</h2>"
+        f"<p>Surgeons calibrated on the paper's FC numbers only ({esc(median)}; reading of the paper's times: "
+        f"{esc(str(res['calibration'].get('reading', 'transfer')))}). The prediction comes from "
+        f"{res.get('prediction_participants', res['participants'])} calibrated participants; the interval spans "
+        f"it and the variants, {res['participants']} participants each (the same first people): "
+        f"{esc('; '.join(f'{k}: {v}' for k, v in res['variants'].items()))}. Highlighted rows: the paper's value "
+        "lies outside the interval.</p><table><tr><th>mode</th><th>metric</th><th>predicted</th><th>interval</th>"
+        f"<th>paper</th></tr>{''.join(prow)}</table>"
+    )
+
+
+def _index_html(record: dict[str, Any], gen: dict[str, Any], reports: dict[str, dict[str, Any]], out: Path) -> str:
+    """``report/index.html``: the generalisation test, both studies and the predictions, beside the paper's."""
+    esc = html.escape
+    fig = out / "generalization" / "generalization.png"
+    blocks = [
+        _study_html(study, key, dvs, reports[study], record, out)
+        for study, key, dvs in (
+            ("simulation", "simulation_study", ("block_time", "completion_time", "success")),
+            ("dvrk", "dvrk_study", ("completion_time", "human_input", "success")),
         )
-    for study, res in (record.get("predictions") or {}).items():
-        prow = []
-        for m, metrics in res["predictions"].items():
-            for metric, c in metrics.items():
-                if c["prediction"] is None:
-                    continue
-                lo, hi = c["interval"]
-                paper = "&ndash;" if c["paper"] is None else f"{c['paper']:.3g}"
-                flag = "" if c["paper_inside_interval"] is not False else " class='warn'"
-                prow.append(f"<tr{flag}><td>{m.upper()}</td><td>{esc(metric)}</td><td>{c['prediction']:.3g}</td>"
-                            f"<td>[{lo:.3g}, {hi:.3g}]</td><td>{paper}</td></tr>")  # fmt: skip
-        median = ", ".join(f"{k} {v:.2f}" for k, v in res["calibration"]["median"].items())
-        blocks.append(
-            f"<h2>{esc(study)} study: predictions from the FC-only calibration</h2>"
-            f"<p>Surgeons calibrated on the paper's FC numbers only ({esc(median)}; reading of the paper's times: "
-            f"{esc(str(res['calibration'].get('reading', 'transfer')))}). The prediction comes from "
-            f"{res.get('prediction_participants', res['participants'])} calibrated participants; the interval spans "
-            f"it and the variants, {res['participants']} participants each (the same first people): "
-            f"{esc('; '.join(f'{k}: {v}' for k, v in res['variants'].items()))}. Highlighted rows: the paper's value "
-            "lies outside the interval.</p><table><tr><th>mode</th><th>metric</th><th>predicted</th><th>interval</th>"
-            f"<th>paper</th></tr>{''.join(prow)}</table>"
-        )
+    ]
+    blocks += [_predictions_html(study, res) for study, res in (record.get("predictions") or {}).items()]
     cfg = record["config"]
     agents_used = "retrained agents" if cfg["retrain"] else "shipped agents"
     budget = "; quick budget" if cfg["quick"] else ""
@@ -523,7 +532,7 @@ columns are <b>human data from the paper</b>, shown for comparison only; nothing
 time per step [s]: {esc(timing)}</p>
 <h2>Generalisation test (Fig. 4)</h2>
 <img src="data:image/png;base64,{_b64(fig)}" style="max-width:100%">
-<table><tr><th>agent</th><th>ours: successful starts</th><th>paper</th></tr>{"".join(gen_rows)}</table>
+<table><tr><th>agent</th><th>ours: successful starts</th><th>paper</th></tr>{_generalization_rows(gen)}</table>
 {"".join(blocks)}
 <h2>Software</h2><pre>{esc(json.dumps(record["versions"], indent=1))}</pre>
 <h2>Configuration</h2><pre>{esc(json.dumps(cfg, indent=1))}</pre>

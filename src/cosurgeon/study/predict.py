@@ -6,7 +6,7 @@ nothing else), the study is simulated again under each assumption that no FC dat
 pedal in SUP, other intervention thresholds D_min/D_max of eq. (2), a slower or faster agent. Each prediction is the
 value under the calibrated defaults, with the interval spanned by the variants, shown beside the paper's value.
 Nothing here is tuned to the paper's SUP or SEG numbers: they are read only to print them beside the prediction
-(:data:`cosurgeon.reproduce.PAPER`), after the simulations ran.
+(:mod:`cosurgeon.study.paper`), after the simulations ran.
 
 Metrics, per mode, from each variant's study database (test trials):
 
@@ -47,7 +47,13 @@ import numpy as np
 from cosurgeon.errors import ConfigError
 
 if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+    from cosurgeon.agents.policy import Policy
     from cosurgeon.backend import Backend
+    from cosurgeon.control.controller import SharedControlConfig
+    from cosurgeon.study.calibration import Calibration
+    from cosurgeon.study.protocol import Protocol
 
 __all__ = [
     "BLOCK_METRIC",
@@ -137,7 +143,7 @@ class SpeedScaledAgent:
         scale: the factor (> 0).
     """
 
-    def __init__(self, inner: Any, scale: float) -> None:
+    def __init__(self, inner: Policy, scale: float) -> None:
         if not (math.isfinite(scale) and scale > 0):
             raise ConfigError(f"the agent's speed scale must be a positive number, got {scale!r}")
         self.inner, self.scale = inner, float(scale)
@@ -152,13 +158,13 @@ class SpeedScaledAgent:
         """Reset the inner agent."""
         self.inner.reset()
 
-    def set_scene(self, obstacle: str, pose: Any) -> None:
+    def set_scene(self, obstacle: str, pose: tuple[Any, float] | None) -> None:
         """Pass the scene on to the inner agent (:func:`~cosurgeon.agents.policy.tell_scene`)."""
         from cosurgeon.agents.policy import tell_scene
 
         tell_scene(self.inner, obstacle, pose)
 
-    def act(self, obs: Any) -> Any:
+    def act(self, obs: NDArray[np.floating]) -> NDArray[np.float32]:
         """The inner agent's action with its translation scaled (and fitted into [-1, 1] along its direction)."""
         a = np.array(self.inner.act(obs), dtype=np.float32)
         v = a[:3] * self.scale
@@ -167,7 +173,7 @@ class SpeedScaledAgent:
         return a
 
 
-def speed_scaled_agent(spec: str, scale: float, config: Any) -> Any:
+def speed_scaled_agent(spec: str, scale: float, config: SharedControlConfig) -> Policy:
     """``shared_control_agent(spec, config)``, moving at ``scale`` times its speed (:class:`SpeedScaledAgent`; as
     is for a scale of 1). Module-level, so a ``functools.partial`` of it goes to worker processes."""
     from cosurgeon.agents.registry import shared_control_agent
@@ -221,12 +227,12 @@ def summarise_study(
 
 
 def _paper_values(protocol: str, reading: str = "transfer") -> dict[str, dict[str, float]]:
-    """The paper's published means per mode and metric, for display beside the predictions only. ``reading``: how the
-    calibration read the simulation study's completion times (``block-total``: as :data:`BLOCK_METRIC`)."""
-    from cosurgeon.reproduce import PAPER
+    """The paper's published means per mode and metric (:mod:`cosurgeon.study.paper`), for display beside the
+    predictions only. ``reading``: how the calibration read the simulation study's completion times
+    (``block-total``: as :data:`BLOCK_METRIC`)."""
+    from cosurgeon.study.paper import paper_study
 
-    key = "dvrk_study" if protocol == "dvrk" else "simulation_study"
-    p = PAPER[key]
+    p = paper_study(protocol)
     out: dict[str, dict[str, float]] = {}
     time_metric = BLOCK_METRIC if reading == "block-total" else "completion_time_s"
     for m, (mean, _sd) in p.get("completion_time_s", {}).items():
@@ -238,6 +244,113 @@ def _paper_values(protocol: str, reading: str = "transfer") -> dict[str, dict[st
         for m, (mean, _sd) in hi.items():
             out.setdefault(m, {})["human_input_ratio"] = float(mean) / float(hi["fc"][0])
     return out
+
+
+@dataclass(frozen=True)
+class _VariantStudies:
+    """How :func:`predict` runs a variant's study: the same people, seed, agent and base settings for every one."""
+
+    out: Path
+    protocol: Protocol
+    participants: int
+    seed: int
+    calibration: Calibration
+    draws: list[dict[str, float]]
+    base: SharedControlConfig
+    agent: str
+    backend: Backend | None
+    progress: bool
+
+    def run(self, v: Variant) -> Path:
+        """Run (or resume) the study of variant ``v``; returns its database ``out/predict-<protocol>-<variant>.db``."""
+        from cosurgeon.study.runner import StudyRunConfig, run_study
+
+        cal, base = self.calibration, self.base
+        theta = self.draws[v.posterior_draw] if v.posterior_draw is not None else cal.median()
+        factory = cal.factory(theta)
+        if v.pedal_modes is not None:
+            factory = dataclasses.replace(factory, pedal_modes=v.pedal_modes)
+        cfg = dataclasses.replace(base, d_min=base.d_min * v.d_scale, d_max=base.d_max * v.d_scale)
+        db = self.out / f"predict-{self.protocol.name}-{v.name}.db"
+        spec = v.agent or self.agent
+        make = functools.partial(speed_scaled_agent, spec, v.speed_scale)
+        study = StudyRunConfig(self.protocol, self.participants, self.seed, make, cfg, agent_name=spec,
+                               progress=self.progress, surgeons=factory, agent_alone=False, backend=self.backend,
+                               modes=v.modes)  # fmt: skip
+        run_study(db, study)
+        return db
+
+
+def _variant_rows(
+    v: Variant, db: Path, ran: bool, rows_of: Mapping[str, list[dict[str, Any]]], participants: int
+) -> list[dict[str, Any]]:
+    """The trial rows of variant ``v`` from its database ``db``: with a mode subset (a study it ``ran``), the other
+    modes are the calibrated variant's very test trials (its first ``participants`` people).
+
+    Raises:
+        ConfigError: a mode subset before the calibrated variant, or fewer than ``participants`` people.
+    """
+    from cosurgeon.study.storage import StudyDB
+
+    with StudyDB.open(db, create=False) as sdb:
+        rows = list(sdb.trials())
+    if v.modes is not None and ran:
+        if "calibrated" not in rows_of:
+            raise ConfigError("variants with a mode subset need the 'calibrated' variant first")
+        rows = rows + [r for r in rows_of["calibrated"] if r["mode"] not in v.modes and r.get("phase") == "test"
+                       and int(r["participant"]) < participants]  # fmt: skip
+    n = len({int(r["participant"]) for r in rows})
+    if n < participants:
+        raise ConfigError(f"{db} holds {n} participants, fewer than the {participants} of each variant")
+    return rows
+
+
+def _prediction_table(
+    modes: Sequence[str],
+    blocks: bool,
+    results: Mapping[str, dict[str, dict[str, float | None]]],
+    full: Mapping[str, dict[str, float | None]],
+    paper: Mapping[str, dict[str, float]],
+) -> dict[str, dict[str, Any]]:
+    """Per mode and metric (:data:`METRICS`, and :data:`BLOCK_METRIC` with ``blocks``): the prediction (``full``), the
+    interval over it and the variants (``results``), the variants' values, the paper's value (``paper``) and whether
+    it lies inside the interval."""
+    metrics = (*METRICS, BLOCK_METRIC) if blocks else METRICS
+    table: dict[str, dict[str, Any]] = {}
+    for m in modes:
+        table[m] = {}
+        for metric in metrics:
+            vals = {name: res.get(m, {}).get(metric) for name, res in results.items()}
+            pred = full.get(m, {}).get(metric)
+            finite = [x for x in (*vals.values(), pred) if x is not None and math.isfinite(x)]
+            pv = paper.get(m, {}).get(metric)
+            lo, hi = (min(finite), max(finite)) if finite else (None, None)
+            inside = None if pv is None or lo is None or hi is None else bool(lo <= pv <= hi)
+            table[m][metric] = {"prediction": pred, "interval": [lo, hi], "variants": vals,
+                                "paper": pv, "paper_inside_interval": inside}  # fmt: skip
+    return table
+
+
+def _disagreements(table: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> list[str]:
+    """One line per mode and metric whose paper value lies outside the predicted interval."""
+    return [
+        f"{m.upper()} {metric}: predicted {c['prediction']:.3g} [{c['interval'][0]:.3g}, {c['interval'][1]:.3g}], "
+        f"paper {c['paper']:.3g}"
+        for m, row in table.items()
+        for metric, c in row.items()
+        if c["paper_inside_interval"] is False and c["prediction"] is not None
+    ]
+
+
+def _check_inputs(participants: int, variants: Sequence[Variant], given: Mapping[str, Path]) -> None:
+    """Refuse fewer than 1 participant, variants without ``calibrated`` and ``given`` databases that do not exist."""
+    if participants < 1:
+        raise ConfigError(f"participants must be at least 1, got {participants}")
+    if not any(v.name == "calibrated" for v in variants):
+        raise ConfigError("the variants must include 'calibrated' (the prediction itself)")
+    for name, path in given.items():
+        if not Path(path).is_file():
+            raise ConfigError(f"the study database {path} given for variant {name!r} does not exist")
 
 
 def predict(
@@ -284,17 +397,9 @@ def predict(
     from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.study.calibration import load_calibration
     from cosurgeon.study.protocol import get_protocol
-    from cosurgeon.study.runner import StudyRunConfig, run_study
-    from cosurgeon.study.storage import StudyDB
 
-    if participants < 1:
-        raise ConfigError(f"participants must be at least 1, got {participants}")
-    if not any(v.name == "calibrated" for v in variants):
-        raise ConfigError("the variants must include 'calibrated' (the prediction itself)")
     given = dict(given or {})
-    for name, path in given.items():
-        if not Path(path).is_file():
-            raise ConfigError(f"the study database {path} given for variant {name!r} does not exist")
+    _check_inputs(participants, variants, given)
     proto = get_protocol(protocol)
     blocks = any(b.until_successes for b in proto.blocks(seed))
     cal = load_calibration(calibration or protocol)
@@ -302,73 +407,29 @@ def predict(
     agent = agent or ("tgail" if protocol == "dvrk" else "maxent-irl")
     draws = cal.draws(max([v.posterior_draw or 0 for v in variants]) + 1, seed=seed)
     base = SharedControlConfig(time_limit=proto.time_limit)
+    studies = _VariantStudies(out, proto, participants, seed, cal, draws, base, agent, backend, progress)
     results: dict[str, dict[str, dict[str, float | None]]] = {}
-    rows_of: dict[str, list[dict[str, Any]]] = {}
     full: dict[str, dict[str, float | None]] = {}
-    sizes: dict[str, int] = {}
+    rows_of: dict[str, list[dict[str, Any]]] = {}
+    n_full = participants  # the calibrated variant's participants (a given study may hold more)
     out.mkdir(parents=True, exist_ok=True)
     for v in variants:
-        if v.name in given:
-            db = Path(given[v.name])
-        else:
-            theta = draws[v.posterior_draw] if v.posterior_draw is not None else cal.median()
-            factory = cal.factory(theta)
-            if v.pedal_modes is not None:
-                factory = dataclasses.replace(factory, pedal_modes=v.pedal_modes)
-            cfg = dataclasses.replace(base, d_min=base.d_min * v.d_scale, d_max=base.d_max * v.d_scale)
-            db = out / f"predict-{protocol}-{v.name}.db"
-            spec = v.agent or agent
-            make = functools.partial(speed_scaled_agent, spec, v.speed_scale)
-            study = StudyRunConfig(proto, participants, seed, make, cfg, agent_name=spec, progress=progress,
-                                   surgeons=factory, agent_alone=False, backend=backend, modes=v.modes)  # fmt: skip
-            run_study(db, study)
-        with StudyDB.open(db, create=False) as sdb:
-            rows = list(sdb.trials())
-        if v.modes is not None and v.name not in given:
-            # The modes this variant cannot change are the calibrated variant's very trials (its first people).
-            if "calibrated" not in rows_of:
-                raise ConfigError("variants with a mode subset need the 'calibrated' variant first")
-            rows = rows + [r for r in rows_of["calibrated"] if r["mode"] not in v.modes and r.get("phase") == "test"
-                           and int(r["participant"]) < participants]  # fmt: skip
-        rows_of[v.name] = rows
-        n = len({int(r["participant"]) for r in rows})
-        if n < participants:
-            raise ConfigError(f"{db} holds {n} participants, fewer than the {participants} of each variant")
+        db = Path(given[v.name]) if v.name in given else studies.run(v)
+        rows = rows_of[v.name] = _variant_rows(v, db, v.name not in given, rows_of, participants)
         results[v.name] = summarise_study(rows, blocks, participants)
-        sizes[v.name] = n
         if v.name == "calibrated":
-            full = summarise_study(rows, blocks)
-    metrics = (*METRICS, BLOCK_METRIC) if blocks else METRICS
-    paper = _paper_values(protocol, reading)
-    table: dict[str, dict[str, Any]] = {}
-    for m in proto.modes:
-        table[m] = {}
-        for metric in metrics:
-            vals = {name: res.get(m, {}).get(metric) for name, res in results.items()}
-            pred = full.get(m, {}).get(metric)
-            finite = [x for x in (*vals.values(), pred) if x is not None and math.isfinite(x)]
-            pv = paper.get(m, {}).get(metric)
-            lo, hi = (min(finite), max(finite)) if finite else (None, None)
-            inside = None if pv is None or lo is None or hi is None else bool(lo <= pv <= hi)
-            table[m][metric] = {"prediction": pred, "interval": [lo, hi], "variants": vals,
-                                "paper": pv, "paper_inside_interval": inside}  # fmt: skip
-    disagree = [
-        f"{m.upper()} {metric}: predicted {c['prediction']:.3g} [{c['interval'][0]:.3g}, {c['interval'][1]:.3g}], "
-        f"paper {c['paper']:.3g}"
-        for m, row in table.items()
-        for metric, c in row.items()
-        if c["paper_inside_interval"] is False and c["prediction"] is not None
-    ]
+            full, n_full = summarise_study(rows, blocks), len({int(r["participant"]) for r in rows})
+    table = _prediction_table(proto.modes, blocks, results, full, _paper_values(protocol, reading))
     return {
         "schema": "cosurgeon.predictions",
         "schema_version": 2,
         "protocol": protocol,
         "participants": participants,
-        "prediction_participants": sizes.get("calibrated", participants),
+        "prediction_participants": n_full,
         "seed": seed,
         "agent": agent,
         "calibration": {"protocol": cal.protocol, "median": cal.median(), "command": cal.command, "reading": reading},
         "variants": {v.name: v.doc for v in variants},
         "predictions": table,
-        "disagreements": disagree,
+        "disagreements": _disagreements(table),
     }

@@ -22,7 +22,10 @@ import numpy as np
 from cosurgeon.errors import ConfigError, optional_imports
 
 if TYPE_CHECKING:
+    from cosurgeon.agents.policy import Policy
     from cosurgeon.backend import Backend
+    from cosurgeon.control.controller import SharedControlConfig
+    from cosurgeon.operators.simulated import SurgeonFactory
 
 __all__ = ["band_sweep", "write_band_sweep"]
 
@@ -65,14 +68,14 @@ def _cell_label(index: int, job: tuple[Any, ...]) -> str:
 def band_sweep(
     d_mins: Sequence[float],
     d_maxs: Sequence[float],
-    make_agent: Callable[[Any], Any],
-    config: Any,
+    make_agent: Callable[[SharedControlConfig], Policy],
+    config: SharedControlConfig,
     participants: int = 6,
     seed: int = 0,
     protocol: str = "dvrk",
     mode: str = "sup",
     workers: int = 1,
-    surgeons: Any = None,
+    surgeons: SurgeonFactory | None = None,
     backend: Backend | None = None,
 ) -> list[dict[str, Any]]:
     """One row per valid ``(d_min, d_max)`` cell of the grid (``d_min < d_max``), in metres.
