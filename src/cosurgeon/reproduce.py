@@ -480,16 +480,15 @@ def _study_html(
 def _predictions_html(study: str, res: dict[str, Any]) -> str:
     """One study's predictions section: per mode and metric the prediction, its interval and the paper's value."""
     esc = html.escape
+    from cosurgeon.study.predict import predicted_cells
+
     prow = []
-    for m, metrics in res["predictions"].items():
-        for metric, c in metrics.items():
-            if c["prediction"] is None:
-                continue
-            lo, hi = c["interval"]
-            paper = "&ndash;" if c["paper"] is None else f"{c['paper']:.3g}"
-            flag = "" if c["paper_inside_interval"] is not False else " class='warn'"
-            prow.append(f"<tr{flag}><td>{m.upper()}</td><td>{esc(metric)}</td><td>{c['prediction']:.3g}</td>"
-                        f"<td>[{lo:.3g}, {hi:.3g}]</td><td>{paper}</td></tr>")  # fmt: skip
+    for m, metric, c in predicted_cells(res["predictions"]):
+        lo, hi = c["interval"]
+        paper = "&ndash;" if c["paper"] is None else f"{c['paper']:.3g}"
+        flag = "" if c["paper_inside_interval"] is not False else " class='warn'"
+        prow.append(f"<tr{flag}><td>{m.upper()}</td><td>{esc(metric)}</td><td>{c['prediction']:.3g}</td>"
+                    f"<td>[{lo:.3g}, {hi:.3g}]</td><td>{paper}</td></tr>")  # fmt: skip
     median = ", ".join(f"{k} {v:.2f}" for k, v in res["calibration"]["median"].items())
     return (
         f"<h2>{esc(study)} study: predictions from the FC-only calibration</h2>"

@@ -260,7 +260,7 @@ def study_predict_cmd(
     Each variant (a posterior draw, no pedal in SUP, other D_min/D_max, a slower or faster agent) is a resumable
     study database under --out; the paper's values are printed beside the predictions, never used to make them.
     """
-    from cosurgeon.study.predict import VARIANTS, predict
+    from cosurgeon.study.predict import VARIANTS, predict, predicted_cells
 
     chosen = list(VARIANTS)
     if variants:
@@ -281,12 +281,9 @@ def study_predict_cmd(
         return
     click.echo(f"predictions for the {protocol} study ({participants} participants per variant) -> {path}")
     click.echo(f"  {'mode':6s} {'metric':18s} {'predicted':>10s} {'interval':>20s} {'paper':>8s}")
-    for mode, row in result["predictions"].items():
-        for metric, c in row.items():
-            if c["prediction"] is None:
-                continue
-            lo, hi = c["interval"]
-            paper = "" if c["paper"] is None else f"{c['paper']:.3g}"
-            click.echo(f"  {mode:6s} {metric:18s} {c['prediction']:10.3g} {f'[{lo:.3g}, {hi:.3g}]':>20s} {paper:>8s}")
+    for mode, metric, c in predicted_cells(result["predictions"]):
+        lo, hi = c["interval"]
+        paper = "" if c["paper"] is None else f"{c['paper']:.3g}"
+        click.echo(f"  {mode:6s} {metric:18s} {c['prediction']:10.3g} {f'[{lo:.3g}, {hi:.3g}]':>20s} {paper:>8s}")
     for d in result["disagreements"]:
         click.echo(f"  outside the interval: {d}")

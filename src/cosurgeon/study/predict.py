@@ -37,7 +37,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -62,6 +62,7 @@ __all__ = [
     "SpeedScaledAgent",
     "Variant",
     "predict",
+    "predicted_cells",
     "speed_scaled_agent",
     "summarise_study",
 ]
@@ -329,6 +330,17 @@ def _prediction_table(
             table[m][metric] = {"prediction": pred, "interval": [lo, hi], "variants": vals,
                                 "paper": pv, "paper_inside_interval": inside}  # fmt: skip
     return table
+
+
+def predicted_cells(
+    predictions: Mapping[str, Mapping[str, dict[str, Any]]],
+) -> Iterator[tuple[str, str, dict[str, Any]]]:
+    """``(mode, metric, cell)`` of every cell of a prediction table (:func:`predict`'s ``predictions``) that holds a
+    prediction, in table order."""
+    for m, metrics in predictions.items():
+        for metric, c in metrics.items():
+            if c["prediction"] is not None:
+                yield m, metric, c
 
 
 def _disagreements(table: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> list[str]:
