@@ -50,7 +50,6 @@ def make_result(completion_time: float = 12.5, dt: float = 0.5, **kw: Any) -> Tr
         seed=0,
         status="success",
         dt=dt,
-        failures=[],
         events=[],
         path_generations=1,
         log=log,
@@ -70,7 +69,7 @@ def test_failure_kinds_are_the_simulators() -> None:
 
 
 def test_placed_with_a_drop_is_not_a_success() -> None:
-    dropped = make_result(failures=["drop"], events=[{"kind": "drop", "time": 3.0}])
+    dropped = make_result(events=[{"kind": "drop", "time": 3.0}])
     assert placed(dropped) and not success(dropped)
     assert failure_kinds(dropped) == ("drop",)
     clean = make_result(events=[{"kind": "obstacle_contact", "time": 2.0}, {"kind": "grasp", "time": 4.0}])
@@ -89,8 +88,8 @@ def test_human_input_measures_are_the_log_sums() -> None:
 
 def test_trial_metrics_row_fills_the_schema() -> None:
     r = make_result(
-        failures=["workspace", "drop", "drop"],
-        events=[{"kind": "obstacle_contact", "time": 1.0}, {"kind": "authority", "time": 2.0}],
+        events=[{"kind": "workspace", "time": 0.5}, {"kind": "drop", "time": 0.7}, {"kind": "drop", "time": 0.9}]
+        + [{"kind": "obstacle_contact", "time": 1.0}, {"kind": "authority", "time": 2.0}],
     )
     m = trial_metrics(r)
     assert m.placed and not m.success and m.failures == ("drop", "workspace") and m.obstacle_contacts == 1

@@ -69,7 +69,7 @@ def fake_trial(operator: Hand, agent: Any, mode: str, target: str, obstacle: str
     zero = np.zeros(3)
     log = TrialLog([0.0], [zero], [zero], [zero], [0.0], [0.0], ["human"], ["human"], [False], [False], [0.0], [0.0])
     log.tip = [zero.astype(np.float32)]
-    return TrialResult(mode, target, obstacle, kw["seed"], "success", t, [], [], 0, log)  # one tick of t seconds
+    return TrialResult(mode, target, obstacle, kw["seed"], "success", t, [], 0, log)  # one tick of t seconds
 
 
 def no_agent(cfg: SharedControlConfig) -> Any:

@@ -70,9 +70,10 @@ class TrialResult:
 
     ``status`` (:data:`TrialStatus`) is ``"success"`` (the block reached the goal peg, failures or not), ``"timeout"``
     (the time limit passed) or ``"aborted"`` (a dropout, the robot, or the user stopped it; ``events`` says why).
-    There is no ``"failed"``: a failure (a drop, a collision) is an event of a trial, in ``failures``, not the way it
-    ended. ``completion_time`` is the number of ticks run times ``dt`` [s]; ``path_generations`` counts the agent's
-    reference paths. The paper's metrics (human input, clutch time, success) are :mod:`cosurgeon.study.metrics`.
+    There is no ``"failed"``: a failure (a drop, a collision) is an event of a trial, not the way it ended;
+    :attr:`failures` lists those events' kinds. ``completion_time`` is the number of ticks run times ``dt`` [s];
+    ``path_generations`` counts the agent's reference paths. The paper's metrics (human input, clutch time, success)
+    are :mod:`cosurgeon.study.metrics`.
     """
 
     mode: Mode
@@ -81,10 +82,15 @@ class TrialResult:
     seed: int | None
     status: TrialStatus
     dt: float
-    failures: list[str]
     events: list[dict[str, Any]]
     path_generations: int
     log: TrialLog
+
+    @property
+    def failures(self) -> list[str]:
+        """The kinds of the trial's failure events (:data:`~cosurgeon.sim.events.FAILURE_KINDS`), in order, repeats
+        kept: derived from :attr:`events`, where each failure is stored once."""
+        return [str(e.get("kind")) for e in self.events if e.get("kind") in FAILURE_KINDS]
 
     @property
     def completion_time(self) -> float:
@@ -100,8 +106,7 @@ class TrialResult:
 
 def failure_kinds(result: TrialResult) -> tuple[str, ...]:
     """The kinds of failure events in a trial, sorted and without repeats (a subset of :data:`FAILURE_KINDS`)."""
-    kinds = set(result.failures) | {str(e.get("kind")) for e in result.events}
-    return tuple(sorted(k for k in kinds if k in FAILURE_KINDS))
+    return tuple(sorted(set(result.failures)))
 
 
 def placed(result: TrialResult) -> bool:

@@ -131,7 +131,6 @@ def run_shared_trial(
         seed=seed,
         status=status,
         dt=dt,
-        failures=run.failures,
         events=run.events,
         path_generations=planner.generations if planner is not None else 0,
         log=run.log,
@@ -139,7 +138,8 @@ def run_shared_trial(
 
 
 class _TrialRun:
-    """The state of one trial in progress: the latest observation, task view and status, the log, the events."""
+    """The state of one trial in progress: the latest observation and status, the log, the events (failures are the
+    events of a failure kind: :attr:`TrialResult.failures`)."""
 
     def __init__(
         self,
@@ -157,7 +157,6 @@ class _TrialRun:
         self.limits = SafetyLimits(self.cfg.step_len, self.cfg.yaw_step, robot.workspace_box)
         self.log = TrialLog()
         self.events: list[dict[str, Any]] = []
-        self.failures: list[str] = []
         self.upkeep: PathUpkeep | None = None
 
     def start(self, seed: int | None, options: dict[str, Any] | None) -> None:
@@ -207,7 +206,6 @@ class _TrialRun:
         self.obs = robot.observation()
         log.rewards.append(1.0 if task.success else 0.0)
         log.final_obs = self.obs.copy()
-        self.failures.extend(task.failures)
         self.events.extend(task.events)
         self._log(t, rec, D, dx)
         self._keep_path(t, rec)
@@ -246,7 +244,6 @@ class _TrialRun:
         if "workspace" in safe.limited:
             target = [float(v) for v in setpoint.position + command.dx]
             self.events.append({"kind": "workspace", "time": t, "target": target})
-            self.failures.append("workspace")
         robot.servo_cp(safe.pose)
         return safe.dx, self.cfg.codec.encode(safe.dx, safe.dyaw, command.jaw_closed)
 
