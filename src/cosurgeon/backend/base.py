@@ -34,7 +34,7 @@ class BackendError(CosurgeonError, RuntimeError):
         self.index = index
 
 
-def item_label(label: Callable[[int, Any], str] | None, index: int, item: Any) -> str:
+def item_label(label: Callable[[int, Any], str] | None, index: int, item: object) -> str:
     """``"item 3 (tgail, starts 0-99)"``: the item's index and, if ``label`` is given, its label."""
     if label is None:
         return f"item {index}"

@@ -28,13 +28,16 @@ source (a tracker, or the experimenter), which is the part of the task a robot a
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal, NamedTuple, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from cosurgeon.errors import CosurgeonError
 from cosurgeon.task.pose import TipPose  # defined with the task frame; re-exported as the robots' pose
+
+if TYPE_CHECKING:
+    from cosurgeon.sim.peg_transfer import SimState
 
 __all__ = ["OPERATING_STATES", "OperatingState", "Robot", "RobotTimeoutError", "Stamped", "TaskStatus", "TipPose"]
 
@@ -143,7 +146,7 @@ class Robot(Protocol):
         """Advance one control period (simulate it, or wait for it) and report what the task did."""
         ...
 
-    def snapshot(self) -> Any:
+    def snapshot(self) -> SimState | None:
         """An exact simulator state for the reference-path planner, or None when the robot is real (the planner then
         starts its rollout from :meth:`observation`)."""
         ...

@@ -10,12 +10,15 @@ read here.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from cosurgeon.robots.base import Stamped, TaskStatus, TipPose
+
+if TYPE_CHECKING:
+    from cosurgeon.sim.peg_transfer import SimState
 
 __all__ = ["SimRobot"]
 
@@ -128,7 +131,7 @@ class SimRobot:
         pose = self.env.sim.obstacle_pose
         return None if pose is None else (np.array(pose[0], dtype=np.float64), float(pose[1]))
 
-    def snapshot(self) -> Any:
+    def snapshot(self) -> SimState:
         """The exact simulator state (``PegTransferSim.get_state()``)."""
         return self.env.sim.get_state()
 

@@ -188,6 +188,7 @@ def _agent_alone(run: ParticipantRun, agent: Policy | None, spec: TrialSpec, see
     loop at the start of every trial, so it acts as a fresh one), capped at :data:`AGENT_ALONE_LIMIT_S`."""
     from cosurgeon.trial.deployed import agent_alone_trial
 
+    assert agent is not None, "only a trial with an agent has an agent-alone counterfactual"
     alone_cfg = dataclasses.replace(run.config, time_limit=min(run.config.time_limit, AGENT_ALONE_LIMIT_S))
     return agent_alone_trial(agent, spec.target, spec.obstacle, seed, alone_cfg)
 

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from cosurgeon.control.controller import SharedControlConfig
+from cosurgeon.envs.policy import Policy
 from cosurgeon.operators.base import IdleOperator
 from cosurgeon.trial.log import TrialResult, success
 from cosurgeon.trial.loop import run_trial
@@ -31,7 +32,7 @@ DEPLOYED_VARIANTS: tuple[tuple[str, str], ...] = (
 
 
 def agent_alone_trial(
-    agent: Any,
+    agent: Policy,
     target: str,
     obstacle: str,
     seed: int | None,

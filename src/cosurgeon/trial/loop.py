@@ -43,7 +43,7 @@ __all__ = ["OnTick", "run_shared_trial", "run_trial", "scene_obstacle_pose"]
 OnTick = Callable[[Robot, dict[str, Any]], str | None]
 
 
-def scene_obstacle_pose(robot: Any) -> tuple[NDArray[np.float64], float] | None:
+def scene_obstacle_pose(robot: Robot) -> tuple[NDArray[np.float64], float] | None:
     """Where the obstacle of ``robot``'s scene stands: (base centre (3,) [m], yaw [rad]), or None without one.
 
     The simulated robot knows (its simulator's pose, moved or not); a robot whose scene source publishes

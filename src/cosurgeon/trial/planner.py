@@ -17,7 +17,7 @@ from __future__ import annotations
 import copy
 import math
 import threading
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,6 +26,9 @@ from cosurgeon.control.deviation import DeviationConfig, Polyline
 from cosurgeon.envs.observation import OBS_LAYOUT
 from cosurgeon.envs.policy import Policy
 from cosurgeon.geometry import yaw_from_quaternion
+
+if TYPE_CHECKING:  # the simulator (MuJoCo) is imported by the planner that rolls out, not by this module
+    from cosurgeon.sim.peg_transfer import SimState
 
 __all__ = ["PathPlanner", "PathUpkeep", "RolloutPlanner", "ThreadedPlanner", "start_options_from_observation"]
 
@@ -37,7 +40,7 @@ class PathPlanner(Protocol):
     generations: int
     """Paths made so far."""
 
-    def plan(self, snapshot: Any, observation: NDArray[np.floating]) -> None:
+    def plan(self, snapshot: SimState | None, observation: NDArray[np.floating]) -> None:
         """Make a new path from this state: an exact simulator snapshot, or None and the observation (19,)."""
         ...
 
@@ -114,7 +117,7 @@ class RolloutPlanner:
         self.generations = 0
         self._path: Polyline | None = None  # self.points, prepared for the per-tick queries
 
-    def plan(self, snapshot: Any, observation: NDArray[np.floating]) -> None:
+    def plan(self, snapshot: SimState | None, observation: NDArray[np.floating]) -> None:
         """Roll the agent out from ``snapshot`` (``PegTransferSim.get_state()``), or from ``observation``."""
         env = self.clone
         if snapshot is not None:
@@ -162,14 +165,14 @@ class ThreadedPlanner:
     replaces any request still waiting; the newest state wins.
 
     Args:
-        inner: the planner to run (e.g. a :class:`RolloutPlanner`). It is used from the worker thread only.
+        inner: the rollout planner to run (its ``points`` are the path). It is used from the worker thread only.
     """
 
-    def __init__(self, inner: Any) -> None:
+    def __init__(self, inner: RolloutPlanner) -> None:
         self.inner = inner
         self._lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
-        self._request: tuple[Any, NDArray[np.floating]] | None = None
+        self._request: tuple[SimState | None, NDArray[np.floating]] | None = None
         self._points: NDArray[np.float64] = np.zeros((0, 3))
         self._path: Polyline | None = None  # the loop thread's prepared copy of the last finished path
         self._truncated = False
@@ -203,7 +206,7 @@ class ThreadedPlanner:
                 self.generations = self._done
                 self._wake.notify_all()
 
-    def plan(self, snapshot: Any, observation: NDArray[np.floating]) -> None:
+    def plan(self, snapshot: SimState | None, observation: NDArray[np.floating]) -> None:
         """Queue a rollout from this state (waits only for the very first path)."""
         with self._wake:
             self._request = (snapshot, np.array(observation))

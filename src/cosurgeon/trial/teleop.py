@@ -18,6 +18,7 @@ from cosurgeon.control.controller import SharedControlConfig
 from cosurgeon.control.modes import Mode
 from cosurgeon.envs.policy import Policy
 from cosurgeon.errors import CosurgeonError
+from cosurgeon.operators.base import Operator
 from cosurgeon.trial.log import TrialResult
 from cosurgeon.trial.loop import run_trial
 
@@ -49,7 +50,7 @@ def read_key_script(path: Path) -> KeyScript:
 
 
 def teleop(
-    operator: Any,
+    operator: Operator,
     agent: Policy | None,
     mode: Mode | str,
     target: str,
