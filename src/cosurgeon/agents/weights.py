@@ -26,12 +26,15 @@ import os
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from cosurgeon.errors import CosurgeonError, require
+
+if TYPE_CHECKING:
+    from stable_baselines3 import PPO
 
 __all__ = [
     "ACTOR_JSON",
@@ -107,9 +110,8 @@ class Actor:
         return h
 
 
-def actor_from_sb3(model: Any) -> Actor:
-    """The mean path of an SB3 PPO ``MlpPolicy`` already in memory (imports PyTorch; ``model`` is Any, as SB3 is
-    imported lazily).
+def actor_from_sb3(model: PPO) -> Actor:
+    """The mean path of an SB3 PPO ``MlpPolicy`` already in memory (imports PyTorch; SB3 itself is not imported here).
 
     Raises:
         CosurgeonError: the policy has parts other than a flatten extractor, linear layers, tanh and ReLU.

@@ -24,7 +24,7 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -32,6 +32,9 @@ from numpy.typing import NDArray
 
 from cosurgeon.errors import CosurgeonError, require
 from cosurgeon.provenance import run_record, write_json
+
+if TYPE_CHECKING:
+    from minari.data_collector.episode_buffer import EpisodeBuffer
 
 __all__ = [
     "DEFAULT_START",
@@ -200,7 +203,7 @@ def episode_buffer(
     rewards: list[float],
     terminated: bool,
     options: dict[str, Any] | None = None,
-) -> Any:
+) -> EpisodeBuffer:
     """One Minari ``EpisodeBuffer`` of T steps (T + 1 observations) that ends terminated or, if not, truncated."""
     from minari.data_collector.episode_buffer import EpisodeBuffer
 

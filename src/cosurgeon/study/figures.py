@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["save_figure"]
 
 
-def save_figure(fig: Any, out: Path) -> Path:
+def save_figure(fig: Figure, out: Path) -> Path:
     """Lay out ``fig``, write it to ``out`` (PNG or PDF by suffix; parent folders created), close it, return ``out``."""
     import matplotlib.pyplot as plt
 

@@ -9,7 +9,7 @@ import math
 import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -23,6 +23,9 @@ from cosurgeon.agents.weights import Actor, actor_from_sb3, file_stamp, read_act
 from cosurgeon.envs.observation import OBS_DIM, extend_observation, obstacle_descriptor
 from cosurgeon.errors import CosurgeonError
 from cosurgeon.provenance import run_record, write_json
+
+if TYPE_CHECKING:
+    from stable_baselines3 import PPO
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -64,9 +67,8 @@ class GAILPolicy:
             self._scene = obstacle_descriptor(obstacle, pose)
 
     @classmethod
-    def from_model(cls, model: Any, normalizer: ObsNormalizer, name: str = "gail") -> GAILPolicy:
-        """The agent of an SB3 PPO model in memory (a copy of its weights; imports PyTorch). ``model`` is Any: SB3 is
-        imported lazily."""
+    def from_model(cls, model: PPO, normalizer: ObsNormalizer, name: str = "gail") -> GAILPolicy:
+        """The agent of an SB3 PPO model in memory (a copy of its weights; imports PyTorch)."""
         return cls(actor_from_sb3(model), normalizer, name)
 
     def reset(self) -> None:
@@ -212,7 +214,7 @@ def read_training_state(out: Path) -> dict[str, Any] | None:
 def write_checkpoint(
     out: Path,
     *,
-    model: Any,
+    model: PPO,
     disc: Discriminator,
     normalizer: ObsNormalizer,
     selector: StartStates,

@@ -1,7 +1,8 @@
 """The generator: SB3's PPO (unmodified) on the training environments, one rollout-and-update at a time
 (:func:`collect_rollout`), its per-iteration schedules (learning rate, exploration noise) and behaviour cloning.
 
-The SB3 model and vectorised environments are ``Any`` in the signatures here: SB3 is imported lazily.
+SB3 is imported lazily (at use, through :func:`cosurgeon.errors.optional_imports`); its types are named for the type
+checker only.
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -20,6 +21,10 @@ from cosurgeon.agents.gail.lazy import torch as _torch
 from cosurgeon.agents.gail.normalizer import NormalizeObs, ObsNormalizer
 from cosurgeon.agents.gail.starts import StartStates, StartStateWrapper
 from cosurgeon.errors import optional_imports
+
+if TYPE_CHECKING:
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecEnv
 
 __all__ = [
     "BehaviourCloning",
@@ -37,7 +42,7 @@ __all__ = [
 
 def make_vec_env(
     env_kwargs: dict[str, Any], selector: StartStates, normalizer: ObsNormalizer, n_envs: int, seed: int
-) -> Any:
+) -> VecEnv:
     """``n_envs`` training environments in one SB3 ``DummyVecEnv``, seeded with ``seed``.
 
     Each draws its episodes' starts from ``selector`` (environment ``i`` with the generator seed ``seed * 1000 + i``)
@@ -61,7 +66,7 @@ def make_vec_env(
     return venv
 
 
-def make_ppo(env: Any, config: GAILConfig, seed: int) -> Any:
+def make_ppo(env: VecEnv, config: GAILConfig, seed: int) -> PPO:
     """SB3's PPO (the generator, unmodified) on ``env`` with the settings of ``config``, on the CPU."""
     with optional_imports("learn", what="GAIL training"):
         from stable_baselines3 import PPO
@@ -99,7 +104,7 @@ def exploration_log_std(config: GAILConfig, iteration: int, iterations: int) -> 
     return config.log_std_init + (config.log_std_final - config.log_std_init) * min(1.0, frac)
 
 
-def set_exploration(model: Any, log_std: float) -> None:
+def set_exploration(model: PPO, log_std: float) -> None:
     """Fix the PPO policy's (state-independent) log standard deviation to ``log_std`` and stop PPO learning it.
 
     ``policy.log_std`` is the public parameter of SB3's Gaussian policies; without a gradient, Adam leaves it alone.
@@ -109,7 +114,7 @@ def set_exploration(model: Any, log_std: float) -> None:
     param.data.fill_(float(log_std))
 
 
-def set_learning_rate(model: Any, lr: float) -> None:
+def set_learning_rate(model: PPO, lr: float) -> None:
     """Make PPO's next update use ``lr``.
 
     SB3 has no setter for the learning rate of a model being trained; ``lr_schedule`` is the public attribute that
@@ -143,7 +148,15 @@ class Rollout:
         return float(np.mean([s for _, s in self.finished])) if self.finished else math.nan
 
 
-def collect_rollout(model: Any, env: Any) -> Rollout:
+class RolloutEnv(Protocol):
+    """The training environments as :func:`collect_rollout` reads them: the discriminator's reward wrapper."""
+
+    num_envs: int
+    finished: list[tuple[int, bool]]
+    """(start id, success) of the episodes that ended since the last rollout."""
+
+
+def collect_rollout(model: PPO, env: RolloutEnv) -> Rollout:
     """One PPO rollout-and-update from fresh episodes: ``PPO.learn`` over one rollout (``n_envs * n_steps`` steps)
     of ``env``, the :class:`DiscriminatorReward` wrapper ``model`` trains on; then that rollout.
 
@@ -176,9 +189,10 @@ class BehaviourCloning:
         seed: minibatch order.
     """
 
-    def __init__(self, model: Any, obs: NDArray[np.float32], act: NDArray[np.float32], lr: float, seed: int) -> None:
+    def __init__(self, model: PPO, obs: NDArray[np.float32], act: NDArray[np.float32], lr: float, seed: int) -> None:
         torch = _torch()
-        self.torch, self.policy = torch, model.policy
+        self.torch = torch
+        self.policy: Any = model.policy  # its distribution's type follows the action space (a diagonal Gaussian here)
         self.x, self.y = torch.as_tensor(obs), torch.as_tensor(np.clip(act, -1, 1))
         self.opt = torch.optim.Adam(self.policy.parameters(), lr=lr)
         self.rng = np.random.default_rng(seed)
@@ -207,7 +221,7 @@ class BehaviourCloning:
         return float(np.mean(losses)) if losses else math.nan
 
 
-def behaviour_cloning(model: Any, obs: NDArray[np.float32], act: NDArray[np.float32], epochs: int, seed: int) -> float:
+def behaviour_cloning(model: PPO, obs: NDArray[np.float32], act: NDArray[np.float32], epochs: int, seed: int) -> float:
     """Fit the PPO policy's action mean to the demonstrations by MSE (Adam, lr 1e-3); returns the final loss."""
     if epochs <= 0:
         return math.nan
