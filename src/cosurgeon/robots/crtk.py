@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 import re
 import threading
@@ -59,8 +60,20 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cosurgeon.envs.observation import build_observation
-from cosurgeon.errors import ConfigError, CosurgeonError, InvalidActionError, StartStateError
+from cosurgeon.errors import ConfigError, InvalidActionError, StartStateError
+from cosurgeon.geometry import clamp_to_box
 from cosurgeon.robots.base import Stamped, TaskStatus, TipPose
+from cosurgeon.robots.lifecycle import (
+    ArmFaultError,
+    ArmMessage,
+    ArmStateError,
+    ArmStatus,
+    ConsoleTeleopError,
+    RobotFaultError,
+    fault_of,
+)
+from cosurgeon.robots.setpoint import StreamLimits, bound_jaw, bound_setpoint
+from cosurgeon.robots.wire import CP_TYPES, fill_pose, matrix_from_quaternion, pose_of, quaternion_from_matrix
 from cosurgeon.sim.events import FAILURE_KINDS
 from cosurgeon.sim.psm import tip_down_rotation
 from cosurgeon.sim.scene import SceneLayout, peg_positions
@@ -68,12 +81,19 @@ from cosurgeon.sim.scene import SceneLayout, peg_positions
 __all__ = [
     "OPERATING_STATE_TYPE",
     "SCENE_VERSION",
+    "ArmFaultError",
+    "ArmLink",
+    "ArmStateError",
     "CRTKConfig",
     "CRTKRobot",
+    "ConsoleTeleopError",
     "RateLoop",
     "Registration",
     "RobotFaultError",
+    "arm_message_types",
     "arm_topics",
+    "console_topics",
+    "default_console",
     "matrix_from_quaternion",
     "mtm_topics",
     "parse_robot_spec",
@@ -83,13 +103,10 @@ __all__ = [
 
 #: Version of the ``/<arm>/cosurgeon/scene`` JSON schema.
 SCENE_VERSION = 1
-#: The operating-state message class name in ``crtk_msgs.msg`` (crtk_msgs 1.0, dVRK 2.0/2.1; see the module docstring).
-OPERATING_STATE_TYPE = "operating_state"
+#: The operating-state message class the clients subscribe with when the arm's type is not known: crtk_msgs 1.3's
+#: name (``crtk_msgs/operating_state`` before 1.1; same fields and md5sum, see :mod:`cosurgeon.robots.wire`).
+OPERATING_STATE_TYPE = "OperatingState"
 _ARM_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
-
-
-class RobotFaultError(CosurgeonError, RuntimeError):
-    """The arm is in FAULT (or will not enable): it must be cleared on the dVRK console before a trial."""
 
 
 # --------------------------------------------------------------------------------------------------------- names
@@ -112,31 +129,41 @@ def parse_robot_spec(spec: str) -> str:
 def arm_topics(arm: str) -> dict[str, str]:
     """The topic names of ``arm`` (``"PSM1"`` -> ``{"measured_cp": "/PSM1/measured_cp", ...}``).
 
-    Keys: the CRTK/dVRK ones (``measured_cp``, ``setpoint_cp``, ``measured_js``, ``servo_cp``, ``jaw/measured_js``,
-    ``jaw/setpoint_js``, ``jaw/servo_jp``, ``operating_state``, ``state_command``) and cosurgeon's (``scene``,
-    ``reset``, ``inject_fault``, ``mute``).
+    Keys: every topic of :data:`~cosurgeon.robots.wire.PSM_TOPICS` (what dvrk_python's ``psm`` creates) and
+    :data:`~cosurgeon.robots.wire.ARM_EXTRA_TOPICS` (``error``, ``warning``, ``status``...), and cosurgeon's
+    (``scene``, ``reset``, ``inject_fault``, ``mute``, under ``<arm>/cosurgeon/``).
     """
+    from cosurgeon.robots.wire import ARM_EXTRA_TOPICS, PSM_TOPICS
+
     ns = "/" + arm.strip("/")
-    names = {
-        k: f"{ns}/{k}"
-        for k in (
-            "measured_cp",
-            "setpoint_cp",
-            "measured_js",
-            "servo_cp",
-            "jaw/measured_js",
-            "jaw/setpoint_js",
-            "jaw/servo_jp",
-            "operating_state",
-            "state_command",
-        )
-    }
+    names = {k: f"{ns}/{k}" for k, _, _ in (*PSM_TOPICS, *ARM_EXTRA_TOPICS)}
     names.update({k: f"{ns}/cosurgeon/{k}" for k in ("scene", "reset", "inject_fault", "mute")})
     return names
 
 
+def default_console(arm: str) -> str:
+    """The dVRK console's namespace beside ``arm``: ``"PSM1"`` -> ``"/console"``, ``"lab/PSM1"`` ->
+    ``"/lab/console"`` (a dVRK system started under a ROS namespace puts its console there too)."""
+    parent = arm.strip("/").rpartition("/")[0]
+    return f"/{parent}/console" if parent else "/console"
+
+
+def console_topics(console: str = "/console") -> dict[str, str]:
+    """Topic names of the dVRK console (:data:`~cosurgeon.robots.wire.CONSOLE_TOPICS`: ``teleop/enable``,
+    ``teleop/enabled``, ``teleop/scale``, ``teleop/set_scale``, ``operator_present``, ``clutch``, ``camera``)."""
+    from cosurgeon.robots.wire import CONSOLE_TOPICS
+
+    ns = "/" + console.strip("/")
+    return {k: f"{ns}/{k}" for k, _, _ in CONSOLE_TOPICS}
+
+
 def mtm_topics(mtm: str = "MTMR", pedals: str = "/footpedals") -> dict[str, str]:
-    """Topic names of an MTM and the foot pedals (dVRK 2.x API: MTM ``gripper/measured_js``; ``footpedals/*``).
+    """Topic names of an MTM and the foot pedals (dVRK 2.x API: Arms/All, MTM, Console/Foot pedals).
+
+    Keys: ``operating_state``, ``state_command``, ``measured_cp``, ``setpoint_cp``, ``gripper/measured_js``,
+    ``use_gravity_compensation``, ``body/servo_cf``, ``body/set_cf_orientation_absolute``, ``hold``, ``free``,
+    ``lock_orientation``, ``unlock_orientation``, ``orientation_locked``, ``error``, ``warning``, ``status``; the pedals
+    ``clutch``, ``camera``, ``coag``; and cosurgeon's ``pause`` (under ``<mtm>/cosurgeon/``).
 
     Args:
         mtm: the MTM's namespace (``MTMR``, ``MTML``).
@@ -144,57 +171,31 @@ def mtm_topics(mtm: str = "MTMR", pedals: str = "/footpedals") -> dict[str, str]
     """
     ns = "/" + mtm.strip("/")
     fp = "/" + pedals.strip("/")
-    return {
-        "measured_cp": f"{ns}/measured_cp",
-        "gripper/measured_js": f"{ns}/gripper/measured_js",
-        "clutch": f"{fp}/clutch",
-        "camera": f"{fp}/camera",
-        "coag": f"{fp}/coag",
-        "pause": f"{ns}/cosurgeon/pause",
-    }
+    own = (
+        "operating_state",
+        "state_command",
+        "measured_cp",
+        "setpoint_cp",
+        "gripper/measured_js",
+        "use_gravity_compensation",
+        "body/servo_cf",
+        "body/set_cf_orientation_absolute",
+        "hold",
+        "free",
+        "lock_orientation",
+        "unlock_orientation",
+        "orientation_locked",
+        "error",
+        "warning",
+        "status",
+    )
+    names = {k: f"{ns}/{k}" for k in own}
+    names.update({k: f"{fp}/{k}" for k in ("clutch", "camera", "coag")})
+    names["pause"] = f"{ns}/cosurgeon/pause"
+    return names
 
 
 # -------------------------------------------------------------------------------------------------------- frames
-def quaternion_from_matrix(r: ArrayLike) -> tuple[float, float, float, float]:
-    """Unit quaternion ``(x, y, z, w)`` (ROS order) of a rotation matrix (3, 3), with ``w >= 0``."""
-    m = np.asarray(r, dtype=np.float64).reshape(3, 3)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0.0:
-        s = math.sqrt(tr + 1.0) * 2.0
-        w, x, y, z = 0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2.0
-        w, x, y, z = (m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s
-    elif m[1, 1] > m[2, 2]:
-        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2.0
-        w, x, y, z = (m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s
-    else:
-        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2.0
-        w, x, y, z = (m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    sign = 1.0 if w >= 0.0 else -1.0
-    return (sign * x / n, sign * y / n, sign * z / n, sign * w / n)
-
-
-def matrix_from_quaternion(x: float, y: float, z: float, w: float) -> NDArray[np.float64]:
-    """Rotation matrix (3, 3) of the quaternion ``(x, y, z, w)`` (normalised first).
-
-    Raises:
-        InvalidActionError: the quaternion is non-finite or zero.
-    """
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    if not (math.isfinite(n) and n > 1e-12):
-        raise InvalidActionError(f"quaternion ({x}, {y}, {z}, {w}) is not a rotation")
-    x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def yaw_of(r: ArrayLike) -> float:
     """Tool yaw [rad] of a tip rotation (3, 3): the angle of the tip's x axis in the xy plane.
 
@@ -342,7 +343,7 @@ class RateLoop:
 # ------------------------------------------------------------------------------------------------------ the client
 @dataclass(frozen=True)
 class CRTKConfig:
-    """How :class:`CRTKRobot` talks to an arm. Times in seconds, angles in radians."""
+    """How :class:`CRTKRobot` talks to an arm. Times in seconds, angles in radians, lengths in metres."""
 
     stale_after: float = 0.05
     """A ``measured_cp`` older than this [s] is stale: :meth:`CRTKRobot.tick` holds and no ``servo_cp`` is sent."""
@@ -353,17 +354,38 @@ class CRTKConfig:
     master_timeout: float = 1.0
     """A master silent for longer than this [s] raises :class:`~cosurgeon.robots.ros.RosTimeoutError`."""
     connect_timeout: float = 5.0
-    """How long the constructor waits for the first ``measured_cp`` and ``operating_state`` [s]."""
+    """How long the constructor waits for the arm's topics and its first ``operating_state`` [s]."""
     reset_timeout: float = 15.0
     """How long :meth:`CRTKRobot.reset` waits for the scene source to confirm the new trial [s]."""
     enable_timeout: float = 5.0
-    """How long :meth:`CRTKRobot.enable` waits for ``ENABLED`` [s]."""
+    """How long ``enable`` may take to reach ``ENABLED`` and idle (powering) [s]."""
+    home_timeout: float = 20.0
+    """How long ``home`` may take to reach ``is_homed`` and idle [s] (a real PSM homes in seconds)."""
+    move_timeout: float = 20.0
+    """How long the ``move_cp`` to a trial's start may take [s]."""
     enable_on_reset: bool = True
-    """:meth:`CRTKRobot.reset` enables a ``DISABLED`` arm (as the CRTK examples do before moving one)."""
+    """:meth:`CRTKRobot.reset` enables and homes an arm that is not ready (as dVRK scripts do before moving one);
+    False: the arm must already be homed, from the console."""
+    move_to_start: bool = True
+    """:meth:`CRTKRobot.reset` moves the tool to the trial's start pose with ``move_cp`` and waits for it."""
+    arrive_tolerance: float = 0.002
+    """How close the tool must be to the start pose after the ``move_cp`` [m]."""
+    cp_type: str = "auto"
+    """The ``_cp`` message type: ``"auto"`` (what the arm's ``measured_cp`` is advertised as), ``"PoseStamped"``
+    (dVRK 2.2+) or ``"TransformStamped"`` (dVRK 2.0 and 2.1)."""
+    console: str | None = None
+    """The dVRK console's namespace; None: beside the arm (:func:`default_console`)."""
+    console_teleop: str = "turn_off"
+    """When the console's own teleoperation is on at a reset: ``"turn_off"`` (publish ``teleop/enable`` false and
+    wait), ``"refuse"`` (raise :class:`ConsoleTeleopError`) or ``"ignore"``. Turned on mid-trial, it aborts."""
     jaw_open: float = math.radians(40.0)
     """Jaw angle sent for "open" [rad] (the simulator's open angle)."""
     jaw_closed: float = math.radians(-10.0)
     """Jaw angle sent for "closed" [rad]: slightly negative, so the jaws squeeze (the PSM jaw servo goes below 0)."""
+    jaw_rate: float = math.radians(240.0)
+    """Fastest jaw angle change streamed [rad/s] (the simulator's jaw rate)."""
+    max_rotation_rate: float = math.pi / 2
+    """Fastest tool rotation streamed [rad/s] (any axis; the agents' yaw rate)."""
     spin: float = 0.0005
     """Busy-wait before each tick deadline [s] (:class:`RateLoop`); 0 saves CPU at the price of ~0.1 ms jitter."""
     workspace_box: tuple[tuple[float, float, float], tuple[float, float, float]] = (
@@ -375,12 +397,30 @@ class CRTKConfig:
     """Tool yaw rate at full command [rad/s] (the agents' action scale, as in the simulator)."""
 
     def __post_init__(self) -> None:
-        for name in ("stale_after", "abort_after", "master_check_period", "master_timeout", "connect_timeout"):
+        for name in (
+            "stale_after",
+            "abort_after",
+            "master_check_period",
+            "master_timeout",
+            "connect_timeout",
+            "enable_timeout",
+            "home_timeout",
+            "move_timeout",
+            "arrive_tolerance",
+            "jaw_rate",
+            "max_rotation_rate",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise ConfigError(f"CRTKConfig.{name} must be a positive number of seconds, got {v!r}")
+                raise ConfigError(f"CRTKConfig.{name} must be a positive number, got {v!r}")
         if self.abort_after < self.stale_after:
             raise ConfigError("CRTKConfig.abort_after must be at least stale_after")
+        if self.cp_type not in ("auto", *CP_TYPES):
+            raise ConfigError(f"CRTKConfig.cp_type must be auto, PoseStamped or TransformStamped, got {self.cp_type!r}")
+        if self.console_teleop not in ("turn_off", "refuse", "ignore"):
+            raise ConfigError(
+                f"CRTKConfig.console_teleop must be turn_off, refuse or ignore, got {self.console_teleop!r}"
+            )
 
 
 @dataclass
@@ -398,11 +438,215 @@ class _Scene:
     arrived: float = -math.inf
 
 
+_log = logging.getLogger("cosurgeon.dvrk")
+
+
+def arm_message_types(
+    ros: Any,
+    arm: str,
+    timeout: float,
+    cp_type: str = "auto",
+    uri: str | None = None,
+    check_alive: Callable[[], None] | None = None,
+) -> tuple[str, str]:
+    """The class names of ``arm``'s ``_cp`` topics and of its ``operating_state``, from what the ROS master says it
+    advertises: ``("PoseStamped" or "TransformStamped", "OperatingState" or "operating_state")``. ``cp_type`` other
+    than ``"auto"`` is taken as given.
+
+    Raises:
+        RosTimeoutError: the arm advertises neither within ``timeout`` [s].
+        ConfigError: its ``measured_cp`` is of neither ``_cp`` type.
+    """
+    ns = "/" + arm.strip("/")
+    op_topic, cp_topic = f"{ns}/operating_state", f"{ns}/measured_cp"
+    end = time.perf_counter() + timeout
+    while True:
+        types = ros.topic_types(uri, 0.5)
+        if op_topic in types and (cp_type != "auto" or cp_topic in types):
+            break
+        if time.perf_counter() > end:
+            raise ros.RosTimeoutError(
+                f"{ns} advertises no operating_state and measured_cp within {timeout:g} s: is the dVRK console (or "
+                f"`cosurgeon dvrk serve-sim`) running on ROS_MASTER_URI={uri or ros.master_uri()}?"
+            )
+        if check_alive is not None:
+            check_alive()
+        time.sleep(0.05)
+    op_name = "operating_state" if types.get(op_topic) == "crtk_msgs/operating_state" else "OperatingState"
+    if cp_type != "auto":
+        return cp_type, op_name
+    found = types[cp_topic].rpartition("/")[2]
+    if found not in CP_TYPES:
+        raise ConfigError(
+            f"{cp_topic} is a {types[cp_topic]}, not a PoseStamped (dVRK 2.2+) or a TransformStamped (dVRK 2.0/2.1): "
+            "is this a dVRK arm?"
+        )
+    return found, op_name
+
+
+class ArmLink:
+    """One dVRK arm's life cycle over ROS: its ``operating_state`` (either crtk_msgs name), ``state_command``, and its
+    ``status``, ``warning`` and ``error`` messages (logged to the ``cosurgeon.dvrk`` logger, kept, and classified with
+    :func:`~cosurgeon.robots.lifecycle.fault_of`). :class:`CRTKRobot` uses one for its PSM,
+    :class:`~cosurgeon.operators.mtm.MTMOperator` one for its MTM.
+
+    Args:
+        arm: the arm's namespace (``PSM1``).
+        ros: :mod:`cosurgeon.robots.ros`.
+        op_cls: the operating-state message class to subscribe with.
+        wait: ``wait(cond, timeout, message)``: the owner's wait, which also watches the ROS master.
+    """
+
+    def __init__(self, arm: str, ros: Any, op_cls: Any, wait: Callable[[Callable[[], bool], float, str], None]) -> None:
+        self.arm = arm
+        self._ros = ros
+        self._op_cls = op_cls
+        self._wait = wait
+        self.state = _Latest()
+        self.last_busy_at = -math.inf
+        self.messages: deque[ArmMessage] = deque(maxlen=200)
+        self.faults: deque[tuple[str, ArmMessage]] = deque(maxlen=50)
+        self._pub_state: Any = None
+
+    def handles(self, rospy: Any, std_msgs: Any, crtk_msgs: Any) -> list[Any]:
+        """Create the subscriptions and the ``state_command`` publisher (call it inside
+        :func:`~cosurgeon.robots.ros.register`)."""
+        ns = "/" + self.arm.strip("/")
+        subs = [rospy.Subscriber(f"{ns}/operating_state", self._op_cls, self._on_state, queue_size=10)]
+        for level in ("status", "warning", "error"):
+            subs.append(rospy.Subscriber(f"{ns}/{level}", std_msgs.String, self._on_message, level, queue_size=50))
+        self._pub_state = rospy.Publisher(f"{ns}/state_command", crtk_msgs.StringStamped, queue_size=10, latch=True)
+        self._cmd_cls = crtk_msgs.StringStamped
+        self._rospy = rospy
+        return [*subs, self._pub_state]
+
+    def _on_state(self, msg: Any) -> None:
+        now = time.perf_counter()
+        if msg.is_busy:
+            self.last_busy_at = now
+        self.state.msg = msg
+        self.state.arrived = now
+        self.state.count += 1
+
+    def _on_message(self, msg: Any, level: str) -> None:
+        text = str(msg.data)
+        m = ArmMessage(level, text, time.perf_counter())
+        self.messages.append(m)
+        {"error": _log.error, "warning": _log.warning}.get(level, _log.info)("/%s %s: %s", self.arm, level, text)
+        kind = fault_of(level, text)
+        if kind is not None:
+            self.faults.append((kind, m))
+
+    # ------------------------------------------------------------------------------------------------- reading
+    def status(self) -> ArmStatus:
+        """The latest operating status (``DISABLED``, not homed, idle before any message)."""
+        msg = self.state.msg
+        if msg is None:
+            return ArmStatus("DISABLED", False, False)
+        return ArmStatus(str(msg.state), bool(msg.is_homed), bool(msg.is_busy))
+
+    def last_message(self, since: float = -math.inf) -> str:
+        """The latest error or warning since ``since`` [s, perf_counter], else the latest status; "" if none."""
+        for level in ("error", "warning", "status"):
+            for m in reversed(self.messages):
+                if m.time >= since and m.level == level:
+                    return m.text
+        return ""
+
+    def fault_since(self, since: float) -> tuple[str, ArmMessage] | None:
+        """The first fault message that arrived after ``since`` [s, perf_counter], or None."""
+        for kind, m in self.faults:
+            if m.time > since:
+                return kind, m
+        return None
+
+    # ------------------------------------------------------------------------------------------------ commanding
+    def command(self, command: str) -> float:
+        """Publish a ``state_command``; returns when it was sent [s, perf_counter]."""
+        msg = self._cmd_cls()
+        msg.header.stamp = self._rospy.Time.now()
+        msg.string = command
+        sent = time.perf_counter()
+        self._pub_state.publish(msg)
+        return sent
+
+    def _stuck(self, what: str, limit: float, since: float, hint: str) -> ArmStateError:
+        last = self.last_message(since)
+        said = f"; it said {last!r}" if last else ""
+        return ArmStateError(
+            f"/{self.arm} did not {what} within {limit:g} s: stuck in {self.status().describe()}{said}; {hint}"
+        )
+
+    def enable(self, timeout: float) -> None:
+        """``enable``, then wait until ``ENABLED`` and idle (powered).
+
+        Raises:
+            RobotFaultError: the arm is in ``FAULT`` (clear it on the console: disable, then enable).
+            ArmStateError: not ``ENABLED`` and idle within ``timeout`` [s]; the message names the state it is in.
+        """
+        st = self.status()
+        if st.state == "FAULT":
+            raise RobotFaultError(
+                f"/{self.arm} is in FAULT ({self.last_message() or 'no message'}): clear it on the dVRK console "
+                "(disable, then enable) before a trial"
+            )
+        if st.state == "ENABLED" and not (st.is_busy and not st.is_homed):
+            return
+        sent = self.command("enable")
+        try:
+            self._wait(lambda: self.status().state == "ENABLED" and not self.status().is_busy, timeout, "")
+        except self._ros.RosTimeoutError:
+            raise self._stuck(
+                "become ENABLED",
+                timeout,
+                sent,
+                "power the arm on the dVRK console (check the e-stop and the controllers), then rerun",
+            ) from None
+
+    def home(self, timeout: float) -> None:
+        """``home`` (on an ``ENABLED`` arm), then wait until ``is_homed`` and idle.
+
+        Raises:
+            ArmStateError: not homed and idle within ``timeout`` [s]; the message names the state it is in.
+        """
+        st = self.status()
+        if st.is_homed and not st.is_busy:
+            return
+        sent = self.command("home") if not st.is_homed else time.perf_counter()
+        try:
+            self._wait(lambda: self.status().is_homed and not self.status().is_busy, timeout, "")
+        except self._ros.RosTimeoutError:
+            raise self._stuck(
+                "finish homing", timeout, sent, "home the arm on the dVRK console (Home button), then rerun"
+            ) from None
+        if self.status().state != "ENABLED":
+            raise self._stuck("stay ENABLED after homing", timeout, sent, "check the dVRK console")
+
+    def bring_up(self, enable_timeout: float, home_timeout: float) -> None:
+        """Enable, then home, as the dVRK's own scripts do (``dvrk_arm_test.py``: ``enable(10)``, ``home(10)``)."""
+        self.enable(enable_timeout)
+        self.home(home_timeout)
+
+    def wait_move(self, sent: float, timeout: float, what: str) -> None:
+        """Wait for a ``move_*`` sent at ``sent`` [s, perf_counter] to end: ``is_busy`` seen true after it, then
+        false (crtk_python_client's ``wait_for_busy``).
+
+        Raises:
+            ArmStateError: not done within ``timeout`` [s].
+        """
+        try:
+            self._wait(lambda: self.last_busy_at > sent and not self.status().is_busy, timeout, "")
+        except self._ros.RosTimeoutError:
+            raise self._stuck(f"finish the {what}", timeout, sent, "check the dVRK console") from None
+
+
 class CRTKRobot:
     """A PSM over ROS 1 / CRTK as a :class:`~cosurgeon.robots.base.Robot` (poses in the task frame).
 
-    Creating one starts this process's ROS node if needed (:func:`cosurgeon.robots.ros.ensure_node`), subscribes and
-    waits for the arm's first ``measured_cp`` and ``operating_state``.
+    Creating one starts this process's ROS node if needed (:func:`cosurgeon.robots.ros.ensure_node`), finds the
+    message types the arm advertises (``_cp`` and ``operating_state``, or ``config.cp_type``), subscribes and waits
+    for the arm's first ``operating_state`` (a dVRK publishes no ``measured_cp`` before it is homed).
+    :meth:`reset` brings the arm up (enable, home), moves it to the trial's start with ``move_cp`` and then streams.
 
     Args:
         arm: the arm's namespace, e.g. ``"PSM1"`` (see :func:`parse_robot_spec`).
@@ -410,13 +654,15 @@ class CRTKRobot:
         obstacle: ``"none"``, ``"visual"`` or ``"physical"`` (sent to the scene source on reset).
         control_dt: control period [s]; :meth:`tick` waits for the next multiple of it on the wall clock.
         registration: base-to-task transform; default :meth:`Registration.virtual` (the virtual dVRK).
-        config: timeouts, jaw angles and watchdog limits.
+        config: timeouts, jaw angles, stream limits and watchdog limits.
         layout: the board geometry for the goal peg when the scene source does not send ``goal_pos``.
+        max_speed: the fastest translation streamed [m/s] (the controller's speed scale; the step bound is
+            ``max_speed * control_dt``).
 
     Raises:
         RosMissingError: ROS 1 is not installed.
         RosMasterError: no ROS master answers.
-        RosTimeoutError: the arm publishes nothing within ``config.connect_timeout``.
+        RosTimeoutError: the arm advertises or publishes nothing within ``config.connect_timeout``.
     """
 
     def __init__(
@@ -428,6 +674,7 @@ class CRTKRobot:
         registration: Registration | None = None,
         config: CRTKConfig | None = None,
         layout: SceneLayout | None = None,
+        max_speed: float = 0.05,
     ) -> None:
         from cosurgeon.robots import ros
 
@@ -437,19 +684,30 @@ class CRTKRobot:
             raise ConfigError(f"unknown obstacle {obstacle!r}; use none, visual or physical")
         if not (math.isfinite(control_dt) and control_dt > 0):
             raise ConfigError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
+        if not (math.isfinite(max_speed) and max_speed > 0):
+            raise ConfigError(f"max_speed must be a positive speed [m/s], got {max_speed!r}")
         self.arm = parse_robot_spec(f"crtk:{arm}")
         self.target, self.obstacle = target, obstacle
         self.control_dt = float(control_dt)
         self.registration = registration or Registration.virtual(layout)
-        self.config = config or CRTKConfig()
-        self.workspace_box = self.config.workspace_box
-        self.max_yaw_rate = float(self.config.max_yaw_rate)
+        self.config = cfg = config or CRTKConfig()
+        self.workspace_box = cfg.workspace_box
+        self.max_yaw_rate = float(cfg.max_yaw_rate)
+        slack = 1.0 + 1e-6  # a command bounded upstream at exactly the limit is not re-bounded
+        self.limits = StreamLimits.checked(
+            cfg.workspace_box,
+            max_speed * control_dt * slack,
+            cfg.max_rotation_rate * control_dt * slack,
+            cfg.jaw_rate * control_dt * slack,
+        )
         self.layout = layout or SceneLayout()
         pegs = peg_positions(self.layout)
         goal_peg = self.layout.close_peg if target == "close" else self.layout.far_peg
         self._layout_goal = (float(pegs[goal_peg][0]), float(pegs[goal_peg][1]), float(self.layout.peg_height))
         self.topics = arm_topics(self.arm)
-        self.loop = RateLoop(self.control_dt, spin=self.config.spin)
+        self.console = cfg.console or default_console(self.arm)
+        self.console_topics = console_topics(self.console)
+        self.loop = RateLoop(self.control_dt, spin=cfg.spin)
 
         self._ros = ros
         self._m = ros.ros_modules()
@@ -458,63 +716,81 @@ class CRTKRobot:
         self._meas = _Latest()
         self._setp = _Latest()
         self._jaw = _Latest()
-        self._state = _Latest()
+        self._teleop = _Latest()
         self._scene = _Scene()
         self._events: list[dict[str, Any]] = []
         self._scene_seen: tuple[str, int] = ("", -1)
-        self._last_sent: TipPose | None = None
-        self._last_sent_at = -math.inf
-        self._last_sent_stamp = math.nan
         self._refused: dict[str, int] = {}
+        self._limited: dict[str, int] = {}
         self._stale_ticks = 0
         self._closed = False
         self._master_ok_at = time.perf_counter()
         self._master_uri = ros.master_uri()
+        self._reset_stream()
+        self.timings: dict[str, float] = {}
+        """Seconds the last :meth:`reset` spent: ``scene``, ``enable_home``, ``move_to_start``."""
 
         rospy, gm, sm, stdm, crtk = (
             self._m[k] for k in ("rospy", "geometry_msgs", "sensor_msgs", "std_msgs", "crtk_msgs")
         )
-        t = self.topics
-        op_cls = getattr(crtk, OPERATING_STATE_TYPE)
         self._subs: list[Any] = []
-        self._pub_servo: Any = None
-        self._pub_jaw: Any = None
-        self._pub_state: Any = None
-        self._pub_reset: Any = None
-
-        def connect() -> None:
-            self._subs = [
-                rospy.Subscriber(t["measured_cp"], gm.PoseStamped, self._on_latest, self._meas, queue_size=1),
-                rospy.Subscriber(t["setpoint_cp"], gm.PoseStamped, self._on_latest, self._setp, queue_size=1),
-                rospy.Subscriber(t["jaw/measured_js"], sm.JointState, self._on_latest, self._jaw, queue_size=1),
-                rospy.Subscriber(t["operating_state"], op_cls, self._on_latest, self._state, queue_size=10),
-                rospy.Subscriber(t["scene"], stdm.String, self._on_scene, queue_size=100),
-            ]
-            self._pub_servo = rospy.Publisher(t["servo_cp"], gm.PoseStamped, queue_size=1, tcp_nodelay=True)
-            self._pub_jaw = rospy.Publisher(t["jaw/servo_jp"], sm.JointState, queue_size=1, tcp_nodelay=True)
-            self._pub_state = rospy.Publisher(t["state_command"], crtk.StringStamped, queue_size=1, latch=True)
-            self._pub_reset = rospy.Publisher(t["reset"], stdm.String, queue_size=1)
-
-        try:
-            ros.register(connect, f"connecting to /{self.arm}", self.config.connect_timeout, self._master_uri)
-        except BaseException:
-            self.close()
-            raise
-        self._pose_cls, self._js_cls, self._str_cls = gm.PoseStamped, sm.JointState, stdm.String
-        self._cmd_cls = crtk.StringStamped
+        self._pubs: list[Any] = []
         self._master_thread = threading.Thread(target=self._watch_master, name=f"crtk-master-{self.arm}", daemon=True)
         self._master_thread.start()
         try:
+            cp_name, op_name = self._discover_types(cfg.connect_timeout)
+            self.cp_type = cp_name
+            self._cp_cls = getattr(gm, cp_name)
+            self.link = ArmLink(self.arm, ros, getattr(crtk, op_name), self._wait)
+            t, ct = self.topics, self.console_topics
+
+            def connect() -> None:
+                cp = self._cp_cls
+                self._subs = [
+                    rospy.Subscriber(t["measured_cp"], cp, self._on_latest, self._meas, queue_size=1),
+                    rospy.Subscriber(t["setpoint_cp"], cp, self._on_latest, self._setp, queue_size=1),
+                    rospy.Subscriber(t["jaw/measured_js"], sm.JointState, self._on_latest, self._jaw, queue_size=1),
+                    rospy.Subscriber(ct["teleop/enabled"], stdm.Bool, self._on_latest, self._teleop, queue_size=5),
+                    rospy.Subscriber(t["scene"], stdm.String, self._on_scene, queue_size=100),
+                ]
+                self._pub_servo = rospy.Publisher(t["servo_cp"], cp, queue_size=1, tcp_nodelay=True)
+                self._pub_move = rospy.Publisher(t["move_cp"], cp, queue_size=1)
+                self._pub_jaw = rospy.Publisher(t["jaw/servo_jp"], sm.JointState, queue_size=1, tcp_nodelay=True)
+                self._pub_hold = rospy.Publisher(t["hold"], stdm.Empty, queue_size=1)
+                self._pub_teleop = rospy.Publisher(ct["teleop/enable"], stdm.Bool, queue_size=1, latch=True)
+                self._pub_reset = rospy.Publisher(t["reset"], stdm.String, queue_size=1)
+                self._pubs = [self._pub_servo, self._pub_move, self._pub_jaw, self._pub_hold, self._pub_teleop,
+                              self._pub_reset]  # fmt: skip
+                self._subs += self.link.handles(rospy, stdm, crtk)
+
+            ros.register(connect, f"connecting to /{self.arm}", cfg.connect_timeout, self._master_uri)
+            self._js_cls, self._str_cls, self._empty_cls, self._bool_cls = (
+                sm.JointState,
+                stdm.String,
+                stdm.Empty,
+                stdm.Bool,
+            )
             self._wait(
-                lambda: self._meas.count > 0 and self._state.count > 0,
-                self.config.connect_timeout,
-                f"no measured_cp and operating_state from /{self.arm} within {self.config.connect_timeout:g} s: is the "
-                f"dVRK console (or `cosurgeon dvrk serve-sim --arm {self.arm}`) running on ROS_MASTER_URI="
-                f"{self._master_uri}?",
+                lambda: self.link.state.count > 0,
+                cfg.connect_timeout,
+                f"no operating_state from /{self.arm} within {cfg.connect_timeout:g} s: is the dVRK console (or "
+                f"`cosurgeon dvrk serve-sim --arm {self.arm}`) running on ROS_MASTER_URI={self._master_uri}?",
             )
         except BaseException:
             self.close()
             raise
+
+    # ------------------------------------------------------------------------------------------------ connecting
+    def _discover_types(self, timeout: float) -> tuple[str, str]:
+        return arm_message_types(self._ros, self.arm, timeout, self.config.cp_type, self._master_uri, self._check_alive)
+
+    def _reset_stream(self) -> None:
+        self._last_sent: TipPose | None = None
+        self._last_sent_rot: NDArray[np.float64] | None = None  # task frame
+        self._last_sent_at = -math.inf
+        self._last_sent_stamp = math.nan
+        self._last_jaw: float | None = None
+        self._streaming_since: float | None = None  # perf_counter; None: not streaming (no watch for faults)
 
     # ------------------------------------------------------------------------------------------------ callbacks
     @staticmethod
@@ -560,40 +836,70 @@ class CRTKRobot:
         if silent > self.config.master_timeout:
             raise self._ros.RosTimeoutError(
                 f"the ROS master at {self._master_uri} stopped answering ({silent:.1f} s): restart roscore and the "
-                "dVRK console (or serve-sim), then rerun the trial"
+                "dVRK console (or serve-sim), then run the same command again"
             )
         if self.rospy.is_shutdown():
             raise self._ros.RosTimeoutError("this process's ROS node has shut down; restart the program")
 
     # ------------------------------------------------------------------------------------------------- conversions
-    def _pose_of(self, slot: _Latest, what: str) -> Stamped:
+    def _task_pose(self, slot: _Latest, what: str) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
         msg = slot.msg
         if msg is None:
-            raise self._ros.RosTimeoutError(f"no {what} received from /{self.arm} yet")
-        p, q = msg.pose.position, msg.pose.orientation
-        r_base = matrix_from_quaternion(q.x, q.y, q.z, q.w)
-        pos, rot = self.registration.to_task((p.x, p.y, p.z), r_base)
-        return Stamped(TipPose(pos, yaw_of(rot)), msg.header.stamp.to_sec())
+            raise self._ros.RosTimeoutError(
+                f"no {what} received from /{self.arm} yet (a dVRK publishes it once homed): home the arm"
+            )
+        p, r = pose_of(msg)
+        pos, rot = self.registration.to_task(p, r)
+        return pos, rot, msg.header.stamp.to_sec()
+
+    def _pose_of(self, slot: _Latest, what: str) -> Stamped:
+        pos, rot, stamp = self._task_pose(slot, what)
+        return Stamped(TipPose(pos, yaw_of(rot)), stamp)
 
     def _age(self, slot: _Latest) -> float:
         return time.perf_counter() - slot.arrived
 
+    def _cp_msg(self, p_task: ArrayLike, r_task: ArrayLike) -> Any:
+        """A ``_cp`` message (the arm's type) of a task-frame pose, in the arm's base frame, stamped now.
+
+        Raises:
+            InvalidActionError: the pose is not finite in the arm's frame (a broken registration).
+        """
+        p_base, r_base = self.registration.to_base(p_task, r_task)
+        if not (np.all(np.isfinite(p_base)) and np.all(np.isfinite(r_base))):
+            raise InvalidActionError(
+                f"the pose {np.asarray(p_task).tolist()} is not finite in the arm's frame; check the registration"
+            )
+        msg = fill_pose(self._cp_cls(), p_base, r_base)
+        msg.header.stamp = self.rospy.Time.now()
+        return msg
+
     # ------------------------------------------------------------------------------------------------- Robot API
     def operating_state(self) -> str:
         """The arm's latest CRTK operating state (``DISABLED`` before any message)."""
-        msg = self._state.msg
-        return str(msg.state) if msg is not None else "DISABLED"
+        return self.link.status().state
+
+    def status(self) -> ArmStatus:
+        """The arm's latest operating status: state, ``is_homed``, ``is_busy``."""
+        return self.link.status()
 
     def measured_cp(self) -> Stamped:
         """The latest measured tool-tip pose in the task frame, stamped with the arm's header time [s]."""
         return self._pose_of(self._meas, "measured_cp")
 
+    def _setpoint_full(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The current setpoint in the task frame: position (3,) and full rotation (3, 3) (see :meth:`setpoint_cp`)."""
+        if self._last_sent is not None and self._last_sent_rot is not None and self._setp.arrived < self._last_sent_at:
+            return np.asarray(self._last_sent.position, dtype=np.float64), self._last_sent_rot
+        slot = self._setp if self._setp.msg is not None else self._meas
+        pos, rot, _ = self._task_pose(slot, "setpoint_cp")
+        return pos, rot
+
     def setpoint_cp(self) -> Stamped:
         """The arm's current setpoint in the task frame.
 
-        The arm's ``setpoint_cp`` (after its own clipping), unless it arrived before this client's last ``servo_cp``:
-        then the arm has not reported since that command, and the command is the better estimate (stamp: the send
-        time on the ROS clock).
+        The arm's ``setpoint_cp``, unless it arrived before this client's last ``servo_cp``: then the arm has not
+        reported since that command, and the command is the better estimate (stamp: the send time on the ROS clock).
         """
         last = self._last_sent
         if last is not None and self._setp.arrived < self._last_sent_at:
@@ -634,8 +940,15 @@ class CRTKRobot:
         self._refused[reason] = self._refused.get(reason, 0) + 1
 
     def _may_command(self) -> bool:
-        if self.operating_state() != "ENABLED":
+        st = self.link.status()
+        if st.state != "ENABLED":
             self._refuse("not_enabled")
+            return False
+        if not st.is_homed:
+            self._refuse("not_homed")
+            return False
+        if st.is_busy:
+            self._refuse("busy")
             return False
         if self._age(self._meas) > self.config.stale_after:
             self._refuse("stale")
@@ -643,10 +956,13 @@ class CRTKRobot:
         return True
 
     def servo_cp(self, pose: TipPose) -> None:
-        """Stream the task-frame setpoint ``pose`` as ``servo_cp`` (tool pointing down, rotated by its yaw).
+        """Stream the task-frame setpoint ``pose`` as ``servo_cp`` (tool pointing down, rotated by its yaw), bounded by
+        :func:`~cosurgeon.robots.setpoint.bound_setpoint`: clamped to the workspace, then at most one step
+        (``max_speed * control_dt``) and one rotation step (``max_rotation_rate * control_dt``) from the current
+        setpoint. What the bound changed is counted in the next tick's ``extra["limited"]``.
 
-        Nothing is sent, and the refusal is counted in the next tick's ``extra``, while the arm is not ``ENABLED`` or
-        its ``measured_cp`` is stale.
+        Nothing is sent, and the refusal is counted in the next tick's ``extra["refused"]``, unless the arm is
+        ``ENABLED``, homed and idle and its ``measured_cp`` is fresh.
 
         Raises:
             InvalidActionError: the pose contains NaN or inf (nothing is published).
@@ -655,61 +971,106 @@ class CRTKRobot:
         yaw = float(pose.yaw)
         if p.shape != (3,) or not (np.all(np.isfinite(p)) and math.isfinite(yaw)):
             raise InvalidActionError(f"servo_cp pose must be 3 finite numbers [m] and a finite yaw, got {pose!r}")
-        p_base, r_base = self.registration.to_base(p, tip_down_rotation(yaw))
-        x, y, z, w = quaternion_from_matrix(r_base)
-        vals = (*p_base.tolist(), x, y, z, w)
-        if not all(math.isfinite(v) for v in vals):  # a broken registration must not reach the wire either
+        p_check, r_check = self.registration.to_base(p, tip_down_rotation(yaw))
+        if not (np.all(np.isfinite(p_check)) and np.all(np.isfinite(r_check))):  # a broken registration
             raise InvalidActionError(f"servo_cp pose {pose!r} is not finite in the arm's frame; check the registration")
         if not self._may_command():
             return
-        msg = self._pose_cls()
-        now = self.rospy.Time.now()
-        msg.header.stamp = now
-        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = vals[:3]
-        o = msg.pose.orientation
-        o.x, o.y, o.z, o.w = x, y, z, w
+        base_p, base_r = self._setpoint_full()
+        b = bound_setpoint(base_p, base_r, p, tip_down_rotation(yaw), self.limits)
+        for k in b.limited:
+            self._limited[k] = self._limited.get(k, 0) + 1
+        msg = self._cp_msg(b.position, b.rotation)
         self._pub_servo.publish(msg)
-        self._last_sent = TipPose(p.copy(), yaw)
+        self._last_sent = TipPose(b.position.copy(), yaw if not b.limited else yaw_of(b.rotation))
+        self._last_sent_rot = b.rotation
         self._last_sent_at = time.perf_counter()
-        self._last_sent_stamp = now.to_sec()
+        self._last_sent_stamp = msg.header.stamp.to_sec()
 
     def jaw_servo_jp(self, closed: bool) -> None:
-        """Stream the jaw angle: ``config.jaw_closed`` or ``config.jaw_open`` [rad] (not sent unless ENABLED)."""
-        if self.operating_state() != "ENABLED":
-            self._refuse("not_enabled")
+        """Stream the jaw towards ``config.jaw_closed`` or ``config.jaw_open`` [rad], at most ``jaw_rate *
+        control_dt`` per call from the last angle sent (the measured angle at first). Not sent unless the arm is
+        ready (as :meth:`servo_cp`)."""
+        if not self._may_command():
             return
+        target = self.config.jaw_closed if closed else self.config.jaw_open
+        base = self._last_jaw
+        if base is None:
+            measured = self.measured_jaw().value
+            base = measured if math.isfinite(measured) else target
+        angle = bound_jaw(base, target, self.limits.max_jaw_step)
+        if angle != target:
+            self._limited["jaw"] = self._limited.get("jaw", 0) + 1
         msg = self._js_cls()
         msg.header.stamp = self.rospy.Time.now()
         msg.name = ["jaw"]
-        msg.position = [self.config.jaw_closed if closed else self.config.jaw_open]
+        msg.position = [angle]
         self._pub_jaw.publish(msg)
+        self._last_jaw = angle
 
     def hold(self) -> None:
-        """Keep the current setpoint: re-send the last one this client sent, if any (never while not ENABLED)."""
-        last = self._last_sent
-        if last is None or self.operating_state() != "ENABLED":
+        """Keep the current setpoint: re-send the last one this client sent, if any (never while not ready)."""
+        last, rot = self._last_sent, self._last_sent_rot
+        st = self.link.status()
+        if last is None or rot is None or not st.ready:
             return
-        msg = self._pose_cls()
-        msg.header.stamp = self.rospy.Time.now()
-        p_base, r_base = self.registration.to_base(last.position, tip_down_rotation(last.yaw))
-        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in p_base)
-        o = msg.pose.orientation
-        o.x, o.y, o.z, o.w = quaternion_from_matrix(r_base)
-        self._pub_servo.publish(msg)
+        self._pub_servo.publish(self._cp_msg(last.position, rot))
+
+    def _abort(self, message: str) -> ArmFaultError:
+        """Hold the arm (the dVRK's ``hold``, which a faulted arm refuses harmlessly), stop streaming, and return the
+        error that aborts the trial."""
+        with contextlib.suppress(Exception):
+            self._pub_hold.publish(self._empty_cls())
+        self._streaming_since = None
+        _log.error("/%s: %s", self.arm, message)
+        return ArmFaultError(message)
+
+    def _check_arm(self) -> None:
+        """While streaming: FAULT, lost homing, a fault message or the console's teleoperation turned on abort."""
+        since = self._streaming_since
+        if since is None:
+            return
+        st = self.link.status()
+        if st.state != "ENABLED" or not st.is_homed:
+            last = self.link.last_message(since)
+            said = f" ({last})" if last else ""
+            raise self._abort(
+                f"/{self.arm} went to {st.describe()} mid-trial{said}: the trial is aborted and the arm holds; clear "
+                "it on the dVRK console, then rerun the trial"
+            )
+        fault = self.link.fault_since(since)
+        if fault is not None:
+            kind, m = fault
+            raise self._abort(
+                f"/{self.arm} reported {kind} mid-trial ({m.text}): the trial is aborted and the arm holds; fix it on "
+                "the dVRK console, then rerun the trial"
+            )
+        tm = self._teleop.msg
+        if tm is not None and bool(tm.data) and self._teleop.arrived > since:
+            raise self._abort(
+                f"the dVRK console's teleoperation was turned on mid-trial ({self.console_topics['teleop/enabled']}): "
+                "two writers on the arm, the trial is aborted; turn it off on the console, then rerun the trial"
+            )
 
     def tick(self) -> TaskStatus:
         """Wait for the next control period, run the watchdog and report what the task did since the last tick.
 
         Watchdog: a ``measured_cp`` older than ``stale_after`` -> :meth:`hold`, ``extra["stale"] = True``; older than
-        ``abort_after``, or a silent ROS master -> :class:`~cosurgeon.robots.ros.RosTimeoutError`.
+        ``abort_after``, or a silent ROS master -> :class:`~cosurgeon.robots.ros.RosTimeoutError`. While streaming
+        (after :meth:`reset`), an arm that leaves ``ENABLED`` and homed, reports a fault (``error``, or a warning of
+        :data:`~cosurgeon.robots.lifecycle.FAULT_PATTERNS`) or gets a second writer (the console's teleoperation)
+        raises :class:`~cosurgeon.robots.lifecycle.ArmFaultError` after sending ``hold``.
 
         ``extra`` also carries ``operating_state``, ``enabled``, ``measured_age`` [s], ``refused`` (commands not sent
-        since the last tick, by reason: ``not_enabled``, ``stale``), ``missed_ticks`` and ``scene_age`` [s].
+        since the last tick, by reason: ``not_enabled``, ``not_homed``, ``busy``, ``stale``), ``limited`` (what the
+        stream bound changed: ``workspace``, ``step``, ``rotation``, ``jaw``), ``missed_ticks`` and ``scene_age`` [s].
         """
         self.loop.sleep()
         self._check_alive()
+        self._check_arm()
         age = self._age(self._meas)
         if age > self.config.abort_after:
+            self._streaming_since = None
             raise self._ros.RosTimeoutError(
                 f"/{self.arm}/measured_cp is {age * 1e3:.0f} ms old (limit {self.config.abort_after * 1e3:.0f} ms): "
                 "the arm stopped publishing; check the dVRK console (or serve-sim) and rerun the trial"
@@ -723,6 +1084,7 @@ class CRTKRobot:
             sc = self._scene.data
             scene_age = time.perf_counter() - self._scene.arrived
         refused, self._refused = self._refused, {}
+        limited, self._limited = self._limited, {}
         state = self.operating_state()
         return TaskStatus(
             events=tuple(events),
@@ -737,6 +1099,7 @@ class CRTKRobot:
                 "stale": stale,
                 "measured_age": age,
                 "refused": refused,
+                "limited": limited,
                 "missed_ticks": self.loop.missed,
                 "scene_age": scene_age,
             },
@@ -747,54 +1110,153 @@ class CRTKRobot:
         """Wake-up times of the ticks so far [s, time.perf_counter]."""
         return list(self.loop.wakes)
 
+    # ------------------------------------------------------------------------------------------------ life cycle
     def state_command(self, command: str) -> None:
         """Publish a CRTK state command (``enable``, ``disable``, ``home``, ``unhome``, ``pause``, ``resume``)."""
-        msg = self._cmd_cls()
-        msg.header.stamp = self.rospy.Time.now()
-        msg.string = command
-        self._pub_state.publish(msg)
+        self.link.command(command)
 
     def enable(self, timeout: float | None = None) -> None:
-        """Send ``enable`` and wait for ``ENABLED``.
+        """Send ``enable`` and wait for ``ENABLED`` and idle (powered; not yet homed).
 
         Raises:
-            RobotFaultError: the arm is in FAULT (clear it on the console: disable, then enable), or stays disabled.
+            RobotFaultError: the arm is in FAULT (clear it on the console: disable, then enable).
+            ArmStateError: not enabled in time (the message names the state it is stuck in).
         """
-        if self.operating_state() == "FAULT":
-            raise RobotFaultError(
-                f"/{self.arm} is in FAULT: clear it on the dVRK console (disable, then enable) before a trial"
-            )
-        if self.operating_state() == "ENABLED":
-            return
-        self.state_command("enable")
-        limit = self.config.enable_timeout if timeout is None else timeout
-        try:
-            self._wait(lambda: self.operating_state() == "ENABLED", limit, "")
-        except self._ros.RosTimeoutError:
-            raise RobotFaultError(
-                f"/{self.arm} did not become ENABLED within {limit:g} s (state {self.operating_state()}): power and "
-                "home the arm on the dVRK console"
-            ) from None
+        self.link.enable(self.config.enable_timeout if timeout is None else timeout)
+
+    def home(self, timeout: float | None = None) -> None:
+        """Send ``home`` and wait until ``is_homed`` and idle (the arm must be ``ENABLED``).
+
+        Raises:
+            ArmStateError: not homed in time (the message names the state it is stuck in).
+        """
+        self.link.home(self.config.home_timeout if timeout is None else timeout)
+
+    def bring_up(self) -> float:
+        """Enable, home, and wait for a fresh ``measured_cp`` (a dVRK publishes it only once homed); returns the
+        seconds it took.
+
+        Raises:
+            RobotFaultError, ArmStateError: see :meth:`enable` and :meth:`home`.
+        """
+        t0 = time.perf_counter()
+        self.enable()
+        self.home()
+        t_homed = time.perf_counter()
+        self._wait(
+            lambda: self._meas.arrived > t_homed,
+            self.config.connect_timeout,
+            f"/{self.arm} is homed but publishes no measured_cp within {self.config.connect_timeout:g} s; check the "
+            "dVRK console",
+        )
+        return time.perf_counter() - t0
 
     def disable(self, timeout: float = 2.0) -> None:
         """Send ``disable`` and wait (bounded) for ``DISABLED``."""
-        self.state_command("disable")
+        self._streaming_since = None
+        self.link.command("disable")
         with contextlib.suppress(self._ros.RosTimeoutError):
             self._wait(lambda: self.operating_state() == "DISABLED", timeout, "")
 
-    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> TaskStatus:
-        """Start a trial: ask the scene source for it (seed or start state ``options``, target, obstacle) and wait.
+    def move_cp(self, pose: TipPose, timeout: float | None = None) -> None:
+        """Move the tool to the task-frame ``pose`` (tool down, at its yaw) with the arm's ``move_cp`` trajectory, and
+        wait until it ends (``is_busy`` true, then false) and the tool is within ``config.arrive_tolerance``.
 
-        The request goes to ``/<arm>/cosurgeon/reset`` as JSON ``{"id", "seed", "options", "target", "obstacle"}``;
-        the scene source answers with a scene message carrying the same ``reset_id`` (and ``error`` if the start state
-        is invalid). The virtual dVRK moves its tool there at once; on a real arm the experimenter sets the scene up.
-        Then a ``DISABLED`` arm is enabled (``config.enable_on_reset``) and the tick clock restarts.
+        Raises:
+            InvalidActionError: a non-finite pose.
+            RobotFaultError: the arm is not ready (enable and home it first).
+            ArmStateError: the move did not end in time, or ended away from the pose (e.g. the inverse kinematics
+                failed: the arm's error says so).
+        """
+        p = np.asarray(pose.position, dtype=np.float64)
+        if p.shape != (3,) or not (np.all(np.isfinite(p)) and math.isfinite(float(pose.yaw))):
+            raise InvalidActionError(f"move_cp pose must be 3 finite numbers [m] and a finite yaw, got {pose!r}")
+        st = self.link.status()
+        if not st.ready:
+            raise RobotFaultError(f"/{self.arm} is {st.describe()}: enable and home it before a move_cp")
+        limit = self.config.move_timeout if timeout is None else timeout
+        msg = self._cp_msg(p, tip_down_rotation(float(pose.yaw)))
+        sent = time.perf_counter()
+        self._pub_move.publish(msg)
+        self.link.wait_move(sent, limit, "move_cp")
+        t_done = time.perf_counter()
+        self._wait(lambda: self._meas.arrived > t_done, self.config.connect_timeout, f"no measured_cp from /{self.arm}")
+        here = self.measured_cp().value
+        off = float(np.linalg.norm(here.position - p))
+        if off > self.config.arrive_tolerance:
+            last = self.link.last_message(sent)
+            said = f"; it said {last!r}" if last else ""
+            raise ArmStateError(
+                f"/{self.arm} ended its move_cp {off * 1e3:.1f} mm from the goal {np.round(p, 4).tolist()} m "
+                f"(tolerance {self.config.arrive_tolerance * 1e3:.1f} mm){said}; check the registration and the "
+                "workspace"
+            )
+        self._last_sent, self._last_sent_rot = None, None  # the arm's own setpoint is the base from here
+
+    def _console_teleop_off(self) -> None:
+        """Make sure the console's own teleoperation does not drive the arm (``config.console_teleop``)."""
+        policy = self.config.console_teleop
+        if policy == "ignore" or (self._pub_teleop.get_num_connections() == 0 and self._teleop.msg is None):
+            return  # no console on this master
+        msg = self._teleop.msg
+        if msg is None or not bool(msg.data):
+            return
+        topic = self.console_topics["teleop/enabled"]
+        if policy == "refuse":
+            raise ConsoleTeleopError(
+                f"the dVRK console's teleoperation is on ({topic} is true): it streams servo_cp to /{self.arm} too; "
+                "turn it off on the console (or set CRTKConfig.console_teleop='turn_off'), then rerun"
+            )
+        self._wait(lambda: self._pub_teleop.get_num_connections() > 0, 2.0, "")
+        self._pub_teleop.publish(self._bool_cls(data=False))
+        try:
+            self._wait(lambda: not bool(self._teleop.msg.data), 2.0, "")
+        except self._ros.RosTimeoutError:
+            raise ConsoleTeleopError(
+                f"the dVRK console's teleoperation stays on ({topic}) after {self.console_topics['teleop/enable']} "
+                f"false: it streams servo_cp to /{self.arm} too; turn it off on the console, then rerun"
+            ) from None
+        _log.info("/%s: turned the console's teleoperation off (%s)", self.arm, topic)
+
+    def _start_pose(self, options: dict[str, Any] | None) -> TipPose | None:
+        """The trial's start pose (task frame): the scene's ``start_tip``/``start_yaw``, else ``options``'
+        ``tip_pos``/``tip_yaw``, else None (stay)."""
+        sc = self._scene.data
+        pos, yaw = sc.get("start_tip"), sc.get("start_yaw")
+        if pos is None and options:
+            pos, yaw = options.get("tip_pos"), options.get("tip_yaw", 0.0)
+        if pos is None:
+            return None
+        try:
+            p = np.asarray(pos, dtype=np.float64).reshape(3)
+            y = float(yaw if yaw is not None else 0.0)
+        except (TypeError, ValueError):
+            return None
+        lo, hi = self.workspace_box
+        p = np.array(clamp_to_box(float(p[0]), float(p[1]), float(p[2]), (lo, hi)))
+        return TipPose(p, y)
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> TaskStatus:
+        """Start a trial: ask the scene source for it, bring the arm up, move it to the start pose, then stream.
+
+        1. The request goes to ``/<arm>/cosurgeon/reset`` as JSON ``{"id", "seed", "options", "target",
+           "obstacle"}``; the scene source answers with a scene message carrying the same ``reset_id`` (and
+           ``error`` if the start state is invalid). The virtual dVRK sets its scene up at once; on a real arm the
+           experimenter does.
+        2. The console's own teleoperation is turned off (``config.console_teleop``).
+        3. The arm is enabled and homed if it is not ready (``config.enable_on_reset``), each step with its timeout.
+        4. The tool moves to the start pose with ``move_cp`` (the scene's ``start_tip``, else ``options``'
+           ``tip_pos``; clamped to the workspace) and the client waits until it arrives (``config.move_to_start``).
+        5. From here until the next reset, a fault, a lost homing or the console's teleoperation aborts (:meth:`tick`).
 
         Raises:
             RosTimeoutError: no confirmation within ``config.reset_timeout``.
             StartStateError: the scene source rejected the start state.
-            RobotFaultError: the arm is in FAULT or does not enable.
+            RobotFaultError, ArmStateError, ConsoleTeleopError: the arm is in FAULT, does not come up, does not
+                reach the start, or has a second writer.
         """
+        self._streaming_since = None
+        t0 = time.perf_counter()
         rid = uuid.uuid4().hex[:12]
         req = {"id": rid, "seed": seed, "options": _jsonable(options), "target": self.target, "obstacle": self.obstacle}
         limit = self.config.reset_timeout
@@ -808,16 +1270,39 @@ class CRTKRobot:
         err = self._scene.data.get("error")
         if err:
             raise StartStateError(f"the scene source rejected the start state: {err}")
-        # measured_cp from after the reset (the virtual arm publishes at once).
-        t_reset = time.perf_counter()
-        self._wait(lambda: self._meas.arrived > t_reset, min(limit, 2.0), hint)
-        if self.config.enable_on_reset and self.operating_state() != "ENABLED":
-            self.enable()
+        t_scene = time.perf_counter()
+        self._console_teleop_off()
+        if self.config.enable_on_reset:
+            self.bring_up()
+        else:
+            st = self.link.status()
+            if st.state == "FAULT":
+                raise RobotFaultError(f"/{self.arm} is in FAULT: clear it on the dVRK console before a trial")
+            if not st.ready:
+                raise ArmStateError(
+                    f"/{self.arm} is {st.describe()}, not ready: home it on the dVRK console (or set "
+                    "CRTKConfig.enable_on_reset)"
+                )
+        t_up = time.perf_counter()
+        self._wait(lambda: self._meas.arrived > t_scene, min(limit, 2.0), hint)  # measured_cp from after the reset
+        start = self._start_pose(options) if self.config.move_to_start else None
+        if start is not None:
+            self.move_cp(start)
+        t_moved = time.perf_counter()
+        here = self.measured_cp().value.position
+        lo, hi = self.workspace_box
+        tol = self.config.arrive_tolerance
+        if not all(lo[i] - tol <= here[i] <= hi[i] + tol for i in range(3)):
+            raise ArmStateError(
+                f"/{self.arm}'s tool is at {np.round(here, 4).tolist()} m in the task frame, outside the workspace "
+                f"{[list(lo), list(hi)]}: check the registration, or move the tool into the workspace"
+            )
         with self._lock:
             self._events = []
-        self._last_sent = None
-        self._last_sent_at = -math.inf
-        self._refused = {}
+        self._reset_stream()
+        self._refused, self._limited = {}, {}
+        self.timings = {"scene": t_scene - t0, "enable_home": t_up - t_scene, "move_to_start": t_moved - t_up}
+        self._streaming_since = time.perf_counter()
         self.loop.start()
         sc = self._scene.data
         return TaskStatus(
@@ -825,7 +1310,7 @@ class CRTKRobot:
             grasped=bool(sc.get("grasped", False)),
             block_location=str(sc.get("block_location", "")),
             stage=str(sc.get("stage", "approach")),
-            extra={"operating_state": self.operating_state(), "reset_id": rid},
+            extra={"operating_state": self.operating_state(), "reset_id": rid, "timings": dict(self.timings)},
         )
 
     def snapshot(self) -> Any:
@@ -837,8 +1322,8 @@ class CRTKRobot:
         if self._closed:
             return
         self._closed = True
-        pubs = [getattr(self, n, None) for n in ("_pub_servo", "_pub_jaw", "_pub_state", "_pub_reset")]
-        self._ros.unregister([*getattr(self, "_subs", ()), *pubs])
+        self._streaming_since = None
+        self._ros.unregister([*getattr(self, "_subs", ()), *getattr(self, "_pubs", ())])
 
     def __enter__(self) -> CRTKRobot:
         return self

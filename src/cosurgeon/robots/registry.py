@@ -27,7 +27,7 @@ def make_robot(
         spec: ``"sim"`` or ``"crtk:<ARM>"``.
         target, obstacle: the task variant.
         control_dt: control period [s].
-        max_speed: the agents' speed scale [m/s] (the simulator's tracking bound).
+        max_speed: the agents' speed scale [m/s] (the simulator's tracking bound; a CRTK robot's step bound).
         **kwargs: passed to the backend (e.g. ``registration``, ``config`` for :class:`CRTKRobot`).
 
     Raises:
@@ -42,5 +42,5 @@ def make_robot(
         from cosurgeon.robots.crtk import CRTKRobot, parse_robot_spec
 
         arm = parse_robot_spec(spec)
-        return CRTKRobot(arm, target, obstacle, control_dt, **kwargs)
+        return CRTKRobot(arm, target, obstacle, control_dt, max_speed=max_speed, **kwargs)
     raise ConfigError(f"unknown robot {spec!r}; use {ROBOT_SPECS}")

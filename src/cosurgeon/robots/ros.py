@@ -55,6 +55,7 @@ __all__ = [
     "msg_cache_dir",
     "register",
     "ros_modules",
+    "topic_types",
     "unregister",
 ]
 
@@ -254,6 +255,22 @@ def master_online(uri: str | None = None, timeout: float = 0.5) -> bool:
         return int(reply[0]) == 1
     except (OSError, xmlrpc.client.Error, ValueError, TypeError, IndexError):
         return False
+
+
+def topic_types(uri: str | None = None, timeout: float = 0.5) -> dict[str, str]:
+    """The types of every topic the master knows (``{"/PSM1/measured_cp": "geometry_msgs/PoseStamped", ...}``).
+
+    Plain XML-RPC (``getTopicTypes``), as :func:`master_online`: an empty dict when the master does not answer.
+    """
+    proxy = xmlrpc.client.ServerProxy(uri or master_uri(), transport=_TimeoutTransport(timeout))
+    try:
+        reply: Any = proxy.getTopicTypes("/cosurgeon_probe")
+        code, _, pairs = reply
+        if int(code) != 1:
+            return {}
+        return {str(name): str(kind) for name, kind in pairs}
+    except (OSError, xmlrpc.client.Error, ValueError, TypeError):
+        return {}
 
 
 def register(fn: Callable[[], _T], what: str, timeout: float = 5.0, uri: str | None = None) -> _T:
