@@ -207,7 +207,17 @@ def start_server(env: dict[str, str], *args: str, mtm: bool = True, wait: float 
 
 @pytest.fixture(scope="module")
 def server(ros_master: Roscore) -> Iterator[Server]:
-    """A virtual dVRK (PSM + simulated MTM) for this test module, at 250 Hz."""
-    s = start_server(dict(os.environ), "--rate", "250")
+    """A virtual dVRK (PSM + simulated MTM + console) for this test module, as a dVRK starts: DISABLED, 100 Hz."""
+    s = start_server(dict(os.environ), "--homing-time", "0.3")
     yield s
     s.stop()
+
+
+def bring_up(arm: str) -> None:
+    """Enable and home ``arm`` (in this process's node), as a dVRK script does before using it."""
+    from cosurgeon.robots.crtk import CRTKRobot
+
+    with CRTKRobot(arm) as r:
+        if r.operating_state() == "FAULT":
+            r.disable()
+        r.bring_up()

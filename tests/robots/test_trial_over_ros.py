@@ -18,6 +18,7 @@ import pytest
 
 from cosurgeon.control.controller import SharedControlConfig
 from cosurgeon.operators.simulated import SimulatedSurgeon
+from cosurgeon.study.metrics import human_input
 from cosurgeon.trial.loop import run_trial
 from tests.robots.conftest import REPO, Server, needs_ros
 
@@ -57,7 +58,7 @@ def test_a_trial_over_ros_matches_the_in_process_trial(
     assert over_ros["status"] == local.status == "success"
     t_ros, t_local = over_ros["completion_time_s"], local.completion_time
     assert abs(t_ros - t_local) <= max(1.0, 0.15 * t_local), (t_ros, t_local)
-    h_ros, h_local = over_ros["human_input_m"], local.human_input
+    h_ros, h_local = over_ros["human_input_m"], human_input(local)
     assert abs(h_ros - h_local) <= 0.2 * max(h_local, 0.005), (h_ros, h_local)
 
 

@@ -20,7 +20,7 @@ from cosurgeon.robots.base import Robot, RobotTimeoutError, TipPose
 from cosurgeon.robots.crtk import CRTKConfig, CRTKRobot, RobotFaultError
 from cosurgeon.sim.peg_transfer import PegTransferSim
 from cosurgeon.sim.scene import SceneLayout, peg_positions
-from tests.robots.conftest import Server, needs_ros
+from tests.robots.conftest import Server, bring_up, needs_ros
 
 pytestmark = [
     needs_ros,
@@ -79,6 +79,7 @@ def robot(server: Server) -> Iterator[CRTKRobot]:
 def test_serve_sim_publishes_measured_cp_at_rate(server: Server) -> None:
     m = ros.ros_modules()
     ros.ensure_node()
+    bring_up(server.arm)
     c = Counter(f"/{server.arm}/measured_cp", m["geometry_msgs"].PoseStamped)
     try:
         c.wait_connected()
@@ -88,7 +89,7 @@ def test_serve_sim_publishes_measured_cp_at_rate(server: Server) -> None:
         rate = (len(c.times) - n0) / (time.perf_counter() - t0)
     finally:
         c.close()
-    assert rate >= 100.0, f"measured_cp at {rate:.0f} Hz"
+    assert 90.0 <= rate <= 110.0, f"measured_cp at {rate:.0f} Hz (the dVRK's 100 Hz)"
     assert c.last.header.stamp.to_sec() > 0
 
 
@@ -177,7 +178,13 @@ def test_states_and_no_command_unless_enabled(robot: CRTKRobot, server: Server) 
         assert np.linalg.norm(robot.measured_cp().value.position - p0) < 2e-4
 
         robot.enable()
-        assert robot.operating_state() == "ENABLED"
+        assert robot.status() == ("ENABLED", False, False)  # powered; a disabled arm loses its homing
+        robot.servo_cp(TipPose(p0, 0.4))  # refused: not homed (and no measured_cp until homed, as on a dVRK)
+        robot.home()
+        assert robot.status() == ("ENABLED", True, False)
+        robot.bring_up()  # (already up) waits for a fresh measured_cp
+        status = robot.tick()
+        assert status.extra["refused"] == {"not_homed": 1}
         robot.servo_cp(TipPose(p0, 0.4))
         robot.tick()
         time.sleep(0.1)
@@ -195,11 +202,11 @@ def test_states_and_no_command_unless_enabled(robot: CRTKRobot, server: Server) 
             robot.enable()
         with pytest.raises(RobotFaultError):
             robot.reset(options=START)
-        assert robot.scene().get("fault") == "test"
-        robot.disable()  # FAULT -> DISABLED -> ENABLED, as on the dVRK console
+        assert "test" in robot.scene().get("fault", "")
+        robot.disable()  # FAULT -> DISABLED -> ENABLED -> homed, as on the dVRK console
         assert robot.operating_state() == "DISABLED"
-        robot.enable()
-        assert robot.operating_state() == "ENABLED"
+        robot.bring_up()
+        assert robot.status() == ("ENABLED", True, False)
         time.sleep(0.05)
         assert len(sent.times) == 1
     finally:
@@ -299,11 +306,14 @@ def test_mtm_operator_reads_the_simulated_mtm_and_drops_out(server: Server) -> N
 def test_bench_ros_loopback(server: Server) -> None:
     from cosurgeon.bench.ros import bench_ros_loopback
 
+    bring_up(server.arm)  # the benchmark only enables; a dVRK arm streams only once homed
     res = bench_ros_loopback(server.arm, rates=(100.0,), seconds=0.5)
     r = res["rates"]["100"]
-    assert r["probes"] == 50 and r["lost"] < 25
+    # The arm reports its setpoint at 100 Hz, as often as the probes go out: about every other probe is superseded by
+    # the next before the arm's next report.
+    assert r["probes"] == 50 and r["lost"] < 40
     assert 0.0 < r["rtt_p50_ms"] < 50.0
-    assert res["measured_cp_hz"] > 100.0
+    assert res["measured_cp_hz"] > 90.0
 
 
 def test_serve_sim_cli_smoke(ros_master: Any) -> None:

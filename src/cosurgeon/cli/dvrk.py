@@ -26,7 +26,11 @@ def dvrk() -> None:
 @dvrk.command("serve-sim")
 @click.option("--arm", default="PSM1", show_default=True, help="The PSM's ROS namespace.")
 @click.option(
-    "--rate", type=click.FloatRange(1.0, 2000.0), default=250.0, show_default=True, help="Publishing rate [Hz]."
+    "--rate",
+    type=click.FloatRange(1.0, 1000.0),
+    default=100.0,
+    show_default=True,
+    help="Publishing rate of the motion topics [Hz] (the dVRK's default is 100; physics runs at 250).",
 )
 @click.option("--target", type=TARGETS, default="far", show_default=True, help="Goal peg of the first trial.")
 @click.option("--obstacle", type=OBSTACLES, default="none", show_default=True, help="Obstacle of the first trial.")
@@ -34,7 +38,28 @@ def dvrk() -> None:
 @click.option("--mtm", is_flag=True, help="Also simulate an MTM and the foot pedals (scripted hand motion).")
 @click.option("--mtm-arm", default="MTMR", show_default=True, help="The simulated MTM's namespace.")
 @click.option("--pedals", default="/footpedals", show_default=True, help="The simulated foot pedals' namespace.")
-@click.option("--enabled", is_flag=True, help="Start ENABLED instead of DISABLED (no `enable` needed).")
+@click.option("--enabled", is_flag=True, help="Start powered and homed (as --start-state HOMED).")
+@click.option(
+    "--start-state",
+    type=click.Choice(["DISABLED", "ENABLED", "HOMED"], case_sensitive=False),
+    default=None,
+    help="The arms' first state: DISABLED (as a dVRK starts; default), ENABLED (powered, not homed) or HOMED.",
+)
+@click.option(
+    "--dvrk-version",
+    type=click.Choice(["2.0", "2.1", "2.2", "2.3"]),
+    default="2.2",
+    show_default=True,
+    help="Message types: 2.0/2.1 TransformStamped on _cp and crtk_msgs/operating_state; 2.2+ PoseStamped and "
+    "crtk_msgs/OperatingState.",
+)
+@click.option("--console", default=None, help="The console's namespace (default: beside the arm, e.g. /console).")
+@click.option(
+    "--console-teleop", is_flag=True, help="Start with the console's own MTM-PSM teleoperation on (needs --mtm)."
+)
+@click.option(
+    "--homing-time", type=click.FloatRange(0.0, 60.0), default=1.0, show_default=True, help="Homing takes [s]."
+)
 @click.option(
     "--control-dt",
     type=click.FloatRange(0.004, 1.0),
@@ -53,13 +78,20 @@ def serve_sim(
     mtm_arm: str,
     pedals: str,
     enabled: bool,
+    start_state: str | None,
+    dvrk_version: str,
+    console: str | None,
+    console_teleop: bool,
+    homing_time: float,
     control_dt: float,
     duration: float | None,
 ) -> None:
     """Serve the MuJoCo PSM on the dVRK CRTK topics (/PSM1/measured_cp, servo_cp, ...) until Ctrl-C."""
     from cosurgeon.robots import ros
+    from cosurgeon.robots.virtual_arm import VirtualArmConfig
     from cosurgeon.robots.virtual_dvrk import VirtualDVRK
 
+    state = (start_state or ("HOMED" if enabled else "DISABLED")).upper()
     server = VirtualDVRK(
         arm=arm,
         rate=rate,
@@ -69,7 +101,11 @@ def serve_sim(
         control_dt=control_dt,
         mtm=mtm_arm if mtm else None,
         pedals=pedals,
-        start_enabled=enabled,
+        start_state=state,
+        dvrk_version=dvrk_version,
+        console=console,
+        console_teleop=console_teleop,
+        arm_config=VirtualArmConfig(homing_time=homing_time),
     )
     stop = threading.Event()
 
@@ -81,9 +117,10 @@ def serve_sim(
 
     def _ready(s: VirtualDVRK) -> None:
         extra = f" and /{mtm_arm.strip('/')} + {pedals}" if mtm else ""
+        teleop = f", console teleop {'on' if s.teleop.enabled else 'off'} at {s.console}" if mtm else ""
         click.echo(
-            f"virtual dVRK: /{s.arm}{extra} at {rate:g} Hz on ROS_MASTER_URI={ros.master_uri()} "
-            f"({'ENABLED' if enabled else 'DISABLED'}; Ctrl-C to stop)"
+            f"virtual dVRK {dvrk_version}: /{s.arm}{extra} at {rate:g} Hz on ROS_MASTER_URI={ros.master_uri()} "
+            f"({state}; _cp {s.cp_type}{teleop}; Ctrl-C to stop)"
         )
         sys.stdout.flush()
 
@@ -92,7 +129,8 @@ def serve_sim(
     click.echo(
         f"served {d['cycles']:.0f} cycles in {d['wall_time']:.1f} s ({d['rate_hz']:.1f} Hz), "
         f"{d['physics_steps']:.0f} physics steps ({d['dropped_steps']:.0f} dropped), {d['resets']:.0f} resets, "
-        f"servo_cp: {d['servo_received']:.0f} received, {d['ignored_not_enabled']:.0f} ignored (not enabled)"
+        f"servo_cp: {d['servo_received']:.0f} received, {d['ignored_not_ready']:.0f} refused (not ready), "
+        f"{d['teleop_writes']:.0f} written by the console's teleoperation"
     )
 
 

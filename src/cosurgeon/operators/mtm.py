@@ -19,6 +19,14 @@ console's own MTM teleoperation from the PSMs to the ECM; cosurgeon replaces the
 dVRK MTM-PSM teleop must be off, otherwise it too sends ``servo_cp``) and drives no ECM, so CAMERA is free for the
 take-over. ``MTMMap.pedal_topic`` changes it (e.g. to ``/footpedals/bicoag``).
 
+**Freeing the MTM.** A homed MTM holds its position under its joint controller. :meth:`MTMOperator.connect` brings
+it up as the dVRK's own scripts do (enable, home, each with a timeout and a one-line error naming the state it stuck
+in) and then frees it the way the dVRK's teleoperation does: ``use_gravity_compensation`` true and a zero
+``body/servo_cf`` wrench. While the clutch is pressed its orientation is locked (``lock_orientation`` with the
+orientation at the press, ``unlock_orientation`` at the release), as the console's teleoperation does.
+:meth:`MTMOperator.disconnect` holds it (``hold``). ``MTMMap.operator_topic`` (e.g. ``/console/operator_present`` or
+``/footpedals/coag``) makes every reading invalid while the operator is not present.
+
 Per tick :meth:`MTMOperator.read` returns the hand's displacement since the previous read (unscaled: the controller
 applies the 0.2 motion scale), rotated into the task frame by ``MTMMap.rotation`` (the MTM's ``measured_cp`` is in the
 stereo display's frame; identity matches the virtual MTM, a real console needs its display-to-endoscope rotation), and
@@ -29,6 +37,7 @@ reading yet gives ``valid=False`` (and re-bases the displacement, so a recovered
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass
@@ -55,6 +64,11 @@ class MTMMap:
         jaw_closed_below: gripper angle under which the jaws close [rad].
         dropout: an MTM pose older than this is a dropout [s].
         rotation: display-to-task rotation (3, 3), row-major nested tuples, applied to the hand displacement.
+        operator_topic: the operator-present pedal (``sensor_msgs/Joy``); None: not required.
+        free: bring the MTM up and free it on :meth:`MTMOperator.connect` (and hold it on disconnect).
+        enable_timeout: how long the MTM may take to power [s].
+        home_timeout: how long the MTM may take to home [s].
+        lock_on_clutch: lock the MTM's orientation while the clutch is pressed.
     """
 
     mtm: str = "MTMR"
@@ -67,6 +81,11 @@ class MTMMap:
         (0.0, 1.0, 0.0),
         (0.0, 0.0, 1.0),
     )
+    operator_topic: str | None = None
+    free: bool = True
+    enable_timeout: float = 5.0
+    home_timeout: float = 20.0
+    lock_on_clutch: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dropout) and self.dropout > 0):
@@ -76,6 +95,10 @@ class MTMMap:
         r = np.asarray(self.rotation, dtype=np.float64)
         if r.shape != (3, 3) or not np.allclose(r @ r.T, np.eye(3), atol=1e-6):
             raise ConfigError("MTMMap.rotation must be a 3x3 rotation matrix")
+        for name in ("enable_timeout", "home_timeout"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"MTMMap.{name} must be a positive time [s], got {v!r}")
 
 
 class _Slot:
@@ -99,36 +122,87 @@ class MTMOperator(Connectable):
         self.mapping = mapping or MTMMap()
         self._rot = np.asarray(self.mapping.rotation, dtype=np.float64)
         self._subs: list[Any] = []
+        self._pubs: dict[str, Any] = {}
         self._cp, self._grip, self._clutch, self._pedal = _Slot(), _Slot(), _Slot(), _Slot()
+        self._present = _Slot()
+        self._locked = False
+        self.link: Any = None
         self.reset()
 
     def connect(self) -> None:
-        """Subscribe to the MTM and the pedals.
+        """Subscribe to the MTM and the pedals; with ``mapping.free``, bring the MTM up and free it.
 
         Raises:
             RosMissingError: ROS 1 is not installed (``bash scripts/install-ros.sh``).
             RosMasterError: no ROS master answers.
+            RosTimeoutError: the MTM advertises nothing.
+            RobotFaultError, ArmStateError: the MTM is in FAULT or does not power or home in time.
         """
         if self._subs:
             return
         from cosurgeon.robots import ros
-        from cosurgeon.robots.crtk import mtm_topics
+        from cosurgeon.robots.crtk import ArmLink, arm_message_types, mtm_topics
 
         m = ros.ros_modules()
         rospy = ros.ensure_node("cosurgeon_mtm")
-        gm, sm = m["geometry_msgs"], m["sensor_msgs"]
-        t = mtm_topics(self.mapping.mtm)  # the pedals come from the mapping
-        store, mp = self._store, self.mapping
+        gm, sm, stdm, crtk = m["geometry_msgs"], m["sensor_msgs"], m["std_msgs"], m["crtk_msgs"]
+        mp = self.mapping
+        t = mtm_topics(mp.mtm)  # the pedals come from the mapping
+        cp_name, op_name = arm_message_types(ros, mp.mtm, mp.enable_timeout)
+        cp = getattr(gm, cp_name)
+        self.link = link = ArmLink(mp.mtm, ros, getattr(crtk, op_name), _wait)
+        store = self._store
+        self._quat_cls, self._empty_cls, self._bool_cls = gm.Quaternion, stdm.Empty, stdm.Bool
+        self._wrench_cls = gm.WrenchStamped
 
         def subscribe() -> list[Any]:
-            return [
-                rospy.Subscriber(t["measured_cp"], gm.PoseStamped, store, self._cp, queue_size=1, tcp_nodelay=True),
+            subs = [
+                rospy.Subscriber(t["measured_cp"], cp, store, self._cp, queue_size=1, tcp_nodelay=True),
                 rospy.Subscriber(t["gripper/measured_js"], sm.JointState, store, self._grip, queue_size=1),
                 rospy.Subscriber(mp.clutch_topic, sm.Joy, store, self._clutch, queue_size=5),
                 rospy.Subscriber(mp.pedal_topic, sm.Joy, store, self._pedal, queue_size=5),
             ]
+            if mp.operator_topic:
+                subs.append(rospy.Subscriber(mp.operator_topic, sm.Joy, store, self._present, queue_size=5))
+            pub = rospy.Publisher
+            self._pubs = {
+                "use_gravity_compensation": pub(t["use_gravity_compensation"], stdm.Bool, queue_size=1, latch=True),
+                "body/servo_cf": pub(t["body/servo_cf"], gm.WrenchStamped, queue_size=1, latch=True),
+                "hold": pub(t["hold"], stdm.Empty, queue_size=1),
+                "lock_orientation": pub(t["lock_orientation"], gm.Quaternion, queue_size=1),
+                "unlock_orientation": pub(t["unlock_orientation"], stdm.Empty, queue_size=1),
+            }
+            return [*subs, *self._pubs.values(), *link.handles(rospy, stdm, crtk)]
 
         self._subs = ros.register(subscribe, f"subscribing to /{mp.mtm}")
+        if mp.free:
+            try:
+                _wait(lambda: link.state.count > 0, mp.enable_timeout, f"no operating_state from /{mp.mtm}")
+                link.bring_up(mp.enable_timeout, mp.home_timeout)
+                self._free()
+            except BaseException:
+                self.disconnect()
+                raise
+
+    def _publish(self, key: str, msg: Any, wait: float = 2.0) -> None:
+        """Publish once the MTM subscribes (ROS 1 drops what is sent before a connection)."""
+        pub = self._pubs.get(key)
+        if pub is None:
+            return
+        end = time.perf_counter() + wait
+        while pub.get_num_connections() == 0 and time.perf_counter() < end:
+            time.sleep(0.01)
+        pub.publish(msg)
+
+    def _free(self) -> None:
+        """Free the MTM: gravity compensation on, then a zero body wrench (effort mode)."""
+        self._publish("use_gravity_compensation", self._bool_cls(data=True))
+        self._publish("body/servo_cf", self._wrench_cls())
+
+    def hold_mtm(self) -> None:
+        """Make the MTM rigid where it is (``hold``)."""
+        if self._pubs:
+            self._publish("hold", self._empty_cls(), wait=0.5)
 
     @staticmethod
     def _store(msg: Any, slot: _Slot) -> None:
@@ -136,11 +210,14 @@ class MTMOperator(Connectable):
         slot.arrived = time.perf_counter()
 
     def disconnect(self) -> None:
-        """Unregister the subscriptions."""
+        """Hold the MTM (when this operator freed it) and unregister."""
         from cosurgeon.robots import ros
 
+        if self.mapping.free and self._pubs:
+            with contextlib.suppress(Exception):  # best effort on the way out
+                self.hold_mtm()
         ros.unregister(self._subs)
-        self._subs = []
+        self._subs, self._pubs = [], {}
 
     def reset(self, seed: int | None = None) -> None:
         """Forget the previous hand pose: the next read has zero displacement."""
@@ -158,7 +235,10 @@ class MTMOperator(Connectable):
             if msg is None or time.perf_counter() - self._cp.arrived > self.mapping.dropout:
                 self._prev = None
                 return INVALID
-            p, q = msg.pose.position, msg.pose.orientation
+            if hasattr(msg, "pose"):  # PoseStamped (dVRK 2.2+)
+                p, q = msg.pose.position, msg.pose.orientation
+            else:  # TransformStamped (dVRK 2.0/2.1)
+                p, q = msg.transform.translation, msg.transform.rotation
             pos = np.array((p.x, p.y, p.z), dtype=np.float64)
             # Yaw about the display z axis of the MTM's orientation (quaternion x, y, z, w).
             yaw = yaw_from_quaternion((q.w, q.x, q.y, q.z))
@@ -172,10 +252,35 @@ class MTMOperator(Connectable):
             else:
                 dpos = self._rot @ (pos - prev[0])
                 dyaw = math.remainder(yaw - prev[1], 2.0 * math.pi)
+            if self.mapping.operator_topic and not self._pressed(self._present):
+                self._prev = None
+                return INVALID  # nobody at the console: the robot holds
             grip = self._grip.msg
             jaw_closed = bool(grip is not None and grip.position and grip.position[0] < self.mapping.jaw_closed_below)
-            return checked_command(
-                dpos, dyaw, jaw_closed=jaw_closed, clutch=self._pressed(self._clutch), pedal=self._pressed(self._pedal)
-            )
+            clutch = self._pressed(self._clutch)
+            self._lock_orientation(clutch, q)
+            return checked_command(dpos, dyaw, jaw_closed=jaw_closed, clutch=clutch, pedal=self._pressed(self._pedal))
         except Exception:  # a read never raises: the robot holds instead
             return INVALID
+
+    def _lock_orientation(self, clutch: bool, q: Any) -> None:
+        """Lock the MTM's orientation at the clutch press, unlock it at the release (the console's teleoperation)."""
+        if not self.mapping.lock_on_clutch or not self._pubs or clutch == self._locked:
+            return
+        self._locked = clutch
+        if clutch:
+            self._pubs["lock_orientation"].publish(self._quat_cls(x=q.x, y=q.y, z=q.z, w=q.w))
+        else:
+            self._pubs["unlock_orientation"].publish(self._empty_cls())
+
+
+def _wait(cond: Any, timeout: float, message: str) -> None:
+    """Wait until ``cond()`` [s]; raise :class:`~cosurgeon.robots.ros.RosTimeoutError` with ``message`` after
+    ``timeout``."""
+    from cosurgeon.robots.ros import RosTimeoutError
+
+    end = time.perf_counter() + timeout
+    while not cond():
+        if time.perf_counter() > end:
+            raise RosTimeoutError(message)
+        time.sleep(0.005)

@@ -1,35 +1,37 @@
-"""A virtual dVRK: the MuJoCo PSM served on the dVRK 2.x CRTK topics over ROS 1 (``cosurgeon dvrk serve-sim``).
+"""A virtual dVRK: the MuJoCo PSM served on the dVRK 2.x topics over ROS 1, as strict as a real one
+(``cosurgeon dvrk serve-sim``).
 
 It stands in for the dVRK console (``dvrk_robot``/``dvrk_system``) so that :class:`~cosurgeon.robots.crtk.CRTKRobot`,
-:class:`~cosurgeon.operators.mtm.MTMOperator` and the trial loop can be developed and tested without an arm. Topic
-names and types follow the dVRK 2.x API (jhu-dvrk/sawIntuitiveResearchKit wiki "API 2.x": Arms/All ``state_command``,
-``operating_state``, ``measured_cp``, ``setpoint_cp``, ``servo_cp``, ``measured_js``; PSM ``jaw/measured_js``,
-``jaw/setpoint_js``, ``jaw/servo_jp``; MTM ``gripper/measured_js``; Console/Foot pedals ``footpedals/clutch``,
-``footpedals/camera``, ``footpedals/coag``, each a ``sensor_msgs/Joy`` with 0 released, 1 pressed) with the CRTK
-``_cp`` type ``geometry_msgs/PoseStamped`` (crtk_python_client 1.2.0, dVRK 2.2+); see :mod:`cosurgeon.robots.crtk`
-for the table.
+:class:`~cosurgeon.operators.mtm.MTMOperator`, the trial loop and a dVRK user's own scripts can be developed and
+tested without an arm:
 
-Physics runs in real time: every publishing period (``1 / rate``, default 4 ms = one physics step) the simulator is
-advanced by the whole physics steps the wall clock owes (``PegTransferSim.advance``, which clips the setpoint to the
-workspace and to ``max_tracking_error`` ahead of the measured tip) towards the latest ``servo_cp``, then
-``measured_cp``, ``setpoint_cp``, ``measured_js`` and the jaw's ``measured_js``/``setpoint_js`` are published.
+- **The PSM** (:class:`~cosurgeon.robots.virtual_arm.VirtualPSM`): the arm's states and transitions (``DISABLED``,
+  powering, ``ENABLED`` not homed, homing = busy, homed; ``FAULT`` on a tracking error), every motion command refused
+  with the dVRK's warning until homed, ``move_*`` as trajectories with ``is_busy``, the jaw's limits and rate.
+- **Every topic of dvrk_python's** ``psm`` (:data:`~cosurgeon.robots.wire.PSM_TOPICS`) has its peer, plus ``error``,
+  ``warning``, ``status``, ``goal_reached``, ``current_state`` and ``desired_state``. ``setpoint_js``, ``local/``,
+  the jacobians and ``measured_cv`` come from the DH model; the wrenches are zero. As a dVRK does (cisst-ros 1.5:
+  data not valid is not published), nothing but ``operating_state`` and the messages is published while the arm is
+  unpowered, and nothing Cartesian before it is homed.
+- **Rates**: the physics follows the wall clock in 4 ms steps; the motion topics go out at ``rate`` (the dVRK's
+  default 100 Hz); ``operating_state`` is latched and published on change.
+- **Versions**: ``dvrk_version`` 2.0/2.1 use ``geometry_msgs/TransformStamped`` on the ``_cp`` topics and
+  ``crtk_msgs/operating_state``; 2.2+ ``PoseStamped`` and ``crtk_msgs/OperatingState`` (:mod:`cosurgeon.robots.wire`).
+- **The surgeon side** (:mod:`cosurgeon.robots.virtual_console`), with ``mtm``: an MTM that stays rigid until freed,
+  the foot pedals, and the console's teleoperation (``/console/teleop/enable``, ``enabled``), which when on also
+  writes the PSM's ``servo_cp``.
 
 Frames: poses on the wire are in the PSM base frame, here the RCM frame: world minus ``SceneLayout.rcm``, with the
 identity rotation (a real PSM's base frame is rotated; :class:`~cosurgeon.robots.crtk.Registration` covers both).
 
-Life cycle (CRTK ``operating_state``): it starts ``DISABLED`` (``--enabled`` to start ``ENABLED``); ``state_command``
-``enable``/``home`` -> ``ENABLED`` (homed at once), ``disable`` -> ``DISABLED``, ``pause``/``resume`` between
-``ENABLED`` and ``PAUSED``; ``FAULT`` is injected on ``/<arm>/cosurgeon/inject_fault`` (``std_msgs/String``, the
-reason) and only ``disable`` leaves it. Outside ``ENABLED`` ``servo_cp`` and ``jaw/servo_jp`` are ignored (counted) and
-the arm holds its setpoint (the virtual arm keeps its servos on while disabled; a real one would not).
-
 Not CRTK (cosurgeon topics, ``std_msgs``):
 
 - ``/<arm>/cosurgeon/scene`` (String, JSON, latched): the task status at ``scene_rate`` and on every event (schema in
-  ``docs/dvrk.md``);
+  ``docs/dvrk.md``), with the trial's start pose (``start_tip``, ``start_yaw``);
 - ``/<arm>/cosurgeon/reset`` (String, JSON ``{"id", "seed", "options", "target", "obstacle"}``): a new trial; a changed
-  target or obstacle rebuilds the scene (the obstacle is part of the MJCF);
-- ``/<arm>/cosurgeon/inject_fault`` (String): go to ``FAULT``;
+  target or obstacle rebuilds the scene (the obstacle is part of the MJCF). The simulator places the tool at the
+  start, as a simulator reset does (a real scene source does not; the client's ``move_cp`` does);
+- ``/<arm>/cosurgeon/inject_fault`` (String): go to ``FAULT`` with that error;
 - ``/<arm>/cosurgeon/mute`` (Float64 [s]): stop publishing the arm's motion topics for that long (stale-data tests);
 - with a simulated MTM, ``/<MTM>/cosurgeon/pause`` (Bool): stop (True) or resume (False) the MTM's topics.
 """
@@ -43,162 +45,234 @@ import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from cosurgeon.errors import ConfigError, CosurgeonError
 from cosurgeon.robots.crtk import (
-    OPERATING_STATE_TYPE,
     SCENE_VERSION,
     RateLoop,
     arm_topics,
-    matrix_from_quaternion,
+    console_topics,
+    default_console,
     mtm_topics,
     parse_robot_spec,
-    quaternion_from_matrix,
-    yaw_of,
 )
-from cosurgeon.sim.psm import tip_down_rotation
+from cosurgeon.robots.lifecycle import ArmStatus, arm_display_name
+from cosurgeon.robots.virtual_arm import VirtualArmConfig, VirtualPSM
+from cosurgeon.robots.virtual_console import (
+    ConsoleTeleop,
+    HandSample,
+    MTMModel,
+    Pedals,
+    quaternion_of_yaw,
+    scripted_hand,
+    yaw_of_quaternion,
+)
+from cosurgeon.robots.wire import (
+    ARM_EXTRA_TOPICS,
+    PSM_TOPICS,
+    cp_type_of_version,
+    fill_jacobian,
+    fill_joint_state,
+    fill_pose,
+    operating_state_type_of_version,
+    pose_of,
+)
+from cosurgeon.sim.psm import JOINT_NAMES
 from cosurgeon.sim.scene import SceneLayout
 
 __all__ = ["HandSample", "ServerStats", "SimulatedMTM", "VirtualDVRK", "scripted_hand"]
 
+_START_STATES = ("DISABLED", "ENABLED", "HOMED")
+
+
+def _stamp_now(rospy: Any, last: list[Any]) -> Any:
+    """``rospy.Time.now()``, strictly after the previous stamp (crtk_python_client keeps an operating state only
+    when its stamp is newer than the last one's)."""
+    t = rospy.Time.now()
+    if last and t <= last[0]:
+        t = last[0] + rospy.Duration(0, 1000)
+    if last:
+        last[0] = t
+    else:
+        last.append(t)
+    return t
+
 
 # -------------------------------------------------------------------------------------------------- the fake MTM
-class HandSample(NamedTuple):
-    """What a surgeon's hand does on an MTM at one instant.
-
-    Attributes:
-        position: MTM tip position (3,) in its display frame [m].
-        yaw: rotation of the MTM tip about the display's z axis [rad].
-        gripper: MTM gripper angle [rad] (about 0 when squeezed).
-        clutch, camera, coag: foot pedals held.
-    """
-
-    position: tuple[float, float, float]
-    yaw: float
-    gripper: float
-    clutch: bool = False
-    camera: bool = False
-    coag: bool = False
-
-
-def scripted_hand(t: float) -> HandSample:
-    """A scripted hand motion at time ``t`` [s]: a slow figure in x-y (3 cm by 2 cm), a small z bob, a yaw sway of
-    0.3 rad, the gripper closed for 2 s in every 4 s, and the clutch held from 8.5 s to 10 s of every 10 s."""
-    two_pi = 2.0 * math.pi
-    pos = (
-        0.03 * math.sin(two_pi * 0.2 * t),
-        0.02 * math.sin(two_pi * 0.1 * t),
-        0.005 * math.sin(two_pi * 0.05 * t),
-    )
-    return HandSample(
-        position=pos,
-        yaw=0.3 * math.sin(two_pi * 0.1 * t),
-        gripper=0.0 if (t % 4.0) >= 2.0 else 0.8,
-        clutch=(t % 10.0) >= 8.5,
-    )
-
-
 class SimulatedMTM:
-    """Publishes an MTM's ``measured_cp`` and ``gripper/measured_js`` and the foot pedals from a hand motion.
+    """An MTM and the foot pedals over ROS (the model is :class:`~cosurgeon.robots.virtual_console.MTMModel`).
+
+    Topics (under ``/<mtm>``, :func:`~cosurgeon.robots.crtk.mtm_topics`): publishes ``operating_state`` (latched, on
+    change), ``measured_cp`` and ``setpoint_cp`` (once homed), ``gripper/measured_js`` (once powered),
+    ``orientation_locked`` and the messages; subscribes ``state_command``, ``use_gravity_compensation``,
+    ``body/servo_cf``, ``body/set_cf_orientation_absolute``, ``hold``, ``free``, ``lock_orientation``,
+    ``unlock_orientation``. The pedals go to ``<pedals>/clutch``, ``camera``, ``coag``.
 
     Args:
         mtm: the MTM's namespace (``MTMR`` or ``MTML``).
-        hand: ``hand(t)`` -> :class:`HandSample`, with ``t`` [s] since start (default :func:`scripted_hand`; any
-            replayed log can be wrapped in such a function).
+        hand: ``hand(t)`` -> :class:`HandSample`, ``t`` [s] since start (default :func:`scripted_hand`).
         pedals: the foot pedals' namespace (``/footpedals`` on a dVRK).
+        start_state: ``DISABLED``, ``ENABLED`` or ``HOMED``.
+        cp_type, op_type: the ``_cp`` and operating-state class names (the dVRK version's).
+        homing_time: how long homing takes [s].
     """
 
     def __init__(
-        self, mtm: str = "MTMR", hand: Callable[[float], HandSample] | None = None, pedals: str = "/footpedals"
+        self,
+        mtm: str = "MTMR",
+        hand: Callable[[float], HandSample] | None = None,
+        pedals: str = "/footpedals",
+        start_state: str = "HOMED",
+        cp_type: str = "PoseStamped",
+        op_type: str = "OperatingState",
+        homing_time: float = 1.0,
     ) -> None:
         from cosurgeon.robots import ros
 
         m = ros.ros_modules()
-        rospy, gm, sm, stdm = m["rospy"], m["geometry_msgs"], m["sensor_msgs"], m["std_msgs"]
+        rospy, gm, sm, stdm, crtk = (m[k] for k in ("rospy", "geometry_msgs", "sensor_msgs", "std_msgs", "crtk_msgs"))
         self.rospy = rospy
         self.mtm = parse_robot_spec(f"crtk:{mtm}")
-        self.hand = hand or scripted_hand
-        self.topics = mtm_topics(self.mtm, pedals)
-        t = self.topics
-        self._pose = gm.PoseStamped()
+        self.model = MTMModel(arm_display_name(self.mtm), hand, start_state, homing_time=homing_time)
+        self.topics = t = mtm_topics(self.mtm, pedals)
+        self._cp_cls, self._op_cls, self._str_cls = getattr(gm, cp_type), getattr(crtk, op_type), stdm.String
+        self._joy_cls, self._bool_cls = sm.Joy, stdm.Bool
         self._grip = sm.JointState(name=["gripper"], position=[0.0])
-        self._joy_cls = sm.Joy
-        self._pub_cp = rospy.Publisher(t["measured_cp"], gm.PoseStamped, queue_size=1, tcp_nodelay=True)
-        self._pub_grip = rospy.Publisher(t["gripper/measured_js"], sm.JointState, queue_size=1, tcp_nodelay=True)
-        # Pedals are events (published on change, as the dVRK does); latched so a late subscriber gets the state.
-        self._pub_pedal = {
-            k: rospy.Publisher(t[k], sm.Joy, queue_size=5, latch=True) for k in ("clutch", "camera", "coag")
+        self._lock = threading.Lock()
+        self._msgs: list[tuple[str, str]] = []
+        self._last_status: ArmStatus | None = None
+        self._last_locked: bool | None = None
+        self._stamps: list[Any] = []
+        self.pedals = Pedals()
+        pub = rospy.Publisher
+        self._pub = {
+            "operating_state": pub(t["operating_state"], self._op_cls, queue_size=10, latch=True),
+            "measured_cp": pub(t["measured_cp"], self._cp_cls, queue_size=1, tcp_nodelay=True),
+            "setpoint_cp": pub(t["setpoint_cp"], self._cp_cls, queue_size=1),
+            "gripper/measured_js": pub(t["gripper/measured_js"], sm.JointState, queue_size=1, tcp_nodelay=True),
+            "orientation_locked": pub(t["orientation_locked"], stdm.Bool, queue_size=5, latch=True),
+            **{k: pub(t[k], stdm.String, queue_size=50) for k in ("error", "warning", "status")},
+            # Pedals are events (published on change, as the dVRK does); latched so a late subscriber gets the state.
+            **{k: pub(t[k], sm.Joy, queue_size=5, latch=True) for k in ("clutch", "camera", "coag")},
         }
-        self._pedal_state: dict[str, bool | None] = {k: None for k in self._pub_pedal}
+        sub = rospy.Subscriber
+        md = self.model
+        self._subs = [
+            sub(t["state_command"], crtk.StringStamped, lambda msg: self._do(md.state_command, str(msg.string))),
+            sub(t["use_gravity_compensation"], stdm.Bool, lambda msg: self._do(md.use_gravity_compensation, msg.data)),
+            sub(t["body/servo_cf"], gm.WrenchStamped, lambda msg: self._do(md.effort, "body_servo_cf")),
+            sub(t["body/set_cf_orientation_absolute"], stdm.Bool, lambda msg: None),
+            sub(t["free"], stdm.Empty, lambda msg: self._do(md.effort, "free")),
+            sub(t["hold"], stdm.Empty, lambda msg: self._do(md.hold)),
+            sub(t["lock_orientation"], gm.Quaternion, self._on_lock),
+            sub(t["unlock_orientation"], stdm.Empty, lambda msg: self._do(md.lock_orientation, None)),
+            sub(t["pause"], stdm.Bool, self._on_pause, queue_size=5),
+        ]
         self.paused = False
-        self._sub = rospy.Subscriber(t["pause"], stdm.Bool, self._on_pause, queue_size=5)
-        self._t0 = time.perf_counter()
+
+    def _do(self, fn: Callable[..., Any], *args: Any) -> None:
+        with self._lock:
+            out = fn(*args)
+            if out:
+                self._msgs.extend(out)
+
+    def _on_lock(self, msg: Any) -> None:
+        self._do(self.model.lock_orientation, yaw_of_quaternion(msg.x, msg.y, msg.z, msg.w))
 
     def _on_pause(self, msg: Any) -> None:
         self.paused = bool(msg.data)
 
-    def publish(self, stamp: Any) -> None:
-        """Publish the hand at the current time (nothing while paused)."""
+    def publish(self, stamp: Any, motion: bool = True) -> None:
+        """Run the MTM's life cycle and publish its state, messages and pedals; the motion topics when ``motion``
+        (nothing but the life cycle while paused)."""
+        with self._lock:
+            self._msgs.extend(self.model.step())
+            msgs, self._msgs = self._msgs, []
+            status = self.model.machine.status()
+            locked = self.model.locked_yaw is not None
+        for level, text in msgs:
+            self._pub[level].publish(self._str_cls(data=text))
+        if status != self._last_status:
+            self._last_status = status
+            op = self._op_cls(state=status.state, is_homed=status.is_homed, is_busy=status.is_busy)
+            op.header.stamp = _stamp_now(self.rospy, self._stamps)
+            self._pub["operating_state"].publish(op)
+        if locked != self._last_locked:
+            self._last_locked = locked
+            self._pub["orientation_locked"].publish(self._bool_cls(data=locked))
         if self.paused:
             return
-        s = self.hand(time.perf_counter() - self._t0)
-        msg = self._pose
-        msg.header.stamp = stamp
-        p = msg.pose.position
-        p.x, p.y, p.z = s.position
-        o = msg.pose.orientation
-        o.x, o.y, o.z, o.w = 0.0, 0.0, math.sin(s.yaw / 2.0), math.cos(s.yaw / 2.0)
-        self._pub_cp.publish(msg)
-        self._grip.header.stamp = stamp
-        self._grip.position = [float(s.gripper)]
-        self._pub_grip.publish(self._grip)
-        for k, pressed in (("clutch", s.clutch), ("camera", s.camera), ("coag", s.coag)):
-            if self._pedal_state[k] != pressed:
-                self._pedal_state[k] = pressed
-                joy = self._joy_cls()
-                joy.header.stamp = stamp
-                joy.buttons = [1 if pressed else 0]
-                self._pub_pedal[k].publish(joy)
+        s = self.model.sample()
+        for k, pressed in self.pedals.changes(s):
+            joy = self._joy_cls()
+            joy.header.stamp = stamp
+            joy.buttons = [1 if pressed else 0]
+            self._pub[k].publish(joy)
+        if not motion:
+            return
+        machine = self.model.machine
+        powered = machine.state not in ("DISABLED", "POWERING", "FAULT")
+        if powered:
+            self._grip.header.stamp = stamp
+            self._grip.position = [float(s.gripper)]
+            self._pub["gripper/measured_js"].publish(self._grip)
+        if powered and machine.homed:
+            with self._lock:
+                p, yaw = self.model.pose()
+            x, y, z, w = quaternion_of_yaw(yaw)
+            r = np.array(
+                [
+                    [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                    [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                    [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+                ]
+            )
+            for k in ("measured_cp", "setpoint_cp"):
+                msg = fill_pose(self._cp_cls(), p, r)
+                msg.header.stamp = stamp
+                self._pub[k].publish(msg)
 
     def close(self) -> None:
         """Unregister the topics."""
-        self._sub.unregister()
-        for pub in (self._pub_cp, self._pub_grip, *self._pub_pedal.values()):
-            pub.unregister()
+        for s in self._subs:
+            s.unregister()
+        for p in self._pub.values():
+            p.unregister()
 
 
 # ------------------------------------------------------------------------------------------------ the virtual arm
 @dataclass
 class ServerStats:
-    """What a :meth:`VirtualDVRK.run` did: cycles, physics steps, overruns, ignored commands, wall time [s]."""
+    """What a :meth:`VirtualDVRK.run` did: cycles, physics steps, overruns, refused commands, wall time [s]."""
 
     cycles: int = 0
     physics_steps: int = 0
     dropped_steps: int = 0
     servo_received: int = 0
-    ignored_not_enabled: int = 0
+    ignored_not_ready: int = 0
     ignored_nonfinite: int = 0
     ignored_before_reset: int = 0
+    teleop_writes: int = 0
     resets: int = 0
     wall_time: float = 0.0
 
     def as_dict(self) -> dict[str, float]:
-        """The counters as a dict, plus the achieved publishing rate [Hz]."""
+        """The counters as a dict, plus the achieved cycle rate [Hz]."""
         d = {k: float(v) for k, v in self.__dict__.items()}
         d["rate_hz"] = self.cycles / self.wall_time if self.wall_time > 0 else 0.0
         return d
 
 
 class VirtualDVRK:
-    """The MuJoCo PSM behind the dVRK's CRTK topics (see the module docstring).
+    """The MuJoCo PSM behind the dVRK's topics (see the module docstring).
 
     Args:
         arm: the PSM's namespace, e.g. ``"PSM1"``.
-        rate: publishing rate [Hz] (>= 1); physics follows the wall clock in whole 4 ms steps whatever the rate.
+        rate: publishing rate of the motion topics [Hz] (1..1000; the dVRK's default is 100).
         target: ``"close"`` or ``"far"`` (a reset request may change it).
         obstacle: ``"none"``, ``"visual"`` or ``"physical"`` (a reset request may change it).
         seed: seed of the first trial's random start.
@@ -206,19 +280,25 @@ class VirtualDVRK:
             simulator's tracking lead, ``2 * max_speed * control_dt``.
         max_speed: the agents' speed scale [m/s].
         scene_rate: how often the scene is published without events [Hz].
-        mtm: also simulate this MTM (``"MTMR"``) and the foot pedals; None: no MTM.
+        mtm: also simulate this MTM (``"MTMR"``), the foot pedals and the console; None: none of them.
         hand: the simulated MTM's hand motion (default :func:`scripted_hand`).
         pedals: the simulated foot pedals' namespace.
-        start_enabled: start ``ENABLED`` instead of ``DISABLED``.
+        start_enabled: start homed (as ``start_state="HOMED"``; kept for the command line's ``--enabled``).
         layout: scene geometry.
-        max_catchup: most physics steps simulated in one period; beyond that the simulation drops behind the wall clock
-            (counted in ``dropped_steps``) instead of spiralling.
+        max_catchup: most physics steps simulated in one cycle; beyond that the simulation drops behind the wall
+            clock (counted in ``dropped_steps``) instead of spiralling.
+        start_state: ``"DISABLED"`` (as a dVRK starts), ``"ENABLED"`` (powered, not homed) or ``"HOMED"``.
+        dvrk_version: ``"2.0"``, ``"2.1"`` (``TransformStamped``, ``crtk_msgs/operating_state``), ``"2.2"`` or
+            ``"2.3"`` (``PoseStamped``, ``crtk_msgs/OperatingState``).
+        console: the console's namespace; None: beside the arm (:func:`~cosurgeon.robots.crtk.default_console`).
+        console_teleop: start with the console's teleoperation on (with ``mtm``).
+        arm_config: the virtual PSM's tolerances, speeds and life-cycle times.
     """
 
     def __init__(
         self,
         arm: str = "PSM1",
-        rate: float = 250.0,
+        rate: float = 100.0,
         target: str = "far",
         obstacle: str = "none",
         seed: int | None = 0,
@@ -231,45 +311,73 @@ class VirtualDVRK:
         start_enabled: bool = False,
         layout: SceneLayout | None = None,
         max_catchup: int = 25,
+        start_state: str | None = None,
+        dvrk_version: str = "2.2",
+        console: str | None = None,
+        console_teleop: bool = False,
+        arm_config: VirtualArmConfig | None = None,
     ) -> None:
-        if not (math.isfinite(rate) and 1.0 <= rate <= 2000.0):
-            raise ConfigError(f"rate must be within 1..2000 Hz, got {rate!r}")
+        if not (math.isfinite(rate) and 1.0 <= rate <= 1000.0):
+            raise ConfigError(f"rate must be within 1..1000 Hz, got {rate!r}")
         if not (math.isfinite(scene_rate) and scene_rate > 0):
             raise ConfigError(f"scene_rate must be a positive rate [Hz], got {scene_rate!r}")
+        state = start_state or ("HOMED" if start_enabled else "DISABLED")
+        if state not in _START_STATES:
+            raise ConfigError(f"start_state must be one of {', '.join(_START_STATES)}, got {state!r}")
         self.arm = parse_robot_spec(f"crtk:{arm}")
         self.rate = float(rate)
+        self.publish_period = 1.0 / self.rate
         self.scene_period = 1.0 / float(scene_rate)
         self.control_dt = float(control_dt)
         self.max_speed = float(max_speed)
         self.layout = layout or SceneLayout()
         self.max_catchup = int(max_catchup)
         self.topics = arm_topics(self.arm)
+        self.console = console or default_console(self.arm)
+        self.console_topics = console_topics(self.console)
+        self.cp_type = cp_type_of_version(dvrk_version)
+        self.op_type = operating_state_type_of_version(dvrk_version)
+        self.dvrk_version = dvrk_version
+        self.start_state = state
         self.stats = ServerStats()
         self._rcm = np.array(self.layout.rcm, dtype=np.float64)
         self._build(target, obstacle)
         self.env.reset(seed=seed)
+        self.name = arm_display_name(self.arm)
+        self.psm = VirtualPSM(self.name, self.env.sim, self.layout.rcm, arm_config or VirtualArmConfig(), state)
         self._session = uuid.uuid4().hex[:12]
         self._seq = 0
         self._reset_count = 0
         self._reset_id: str | None = None
         self._error: str | None = None
-        self._lock = threading.Lock()
-        self._state = "ENABLED" if start_enabled else "DISABLED"
-        self._homed = bool(start_enabled)
-        self._state_changed = True
-        self._fault_reason = ""
-        self._goal: tuple[float, float, float] | None = None
-        self._goal_yaw = 0.0
-        self._jaw_goal: bool | None = None
+        self._lock = threading.RLock()
         self._reset_stamp = 0.0
         self._resets: list[dict[str, Any]] = []
         self._mute_until = 0.0
         self._events: list[dict[str, Any]] = []
+        self._msgs: list[tuple[str, str]] = []
+        self._last_status: ArmStatus | None = None
+        self._last_state_name = ""
+        self._last_goal_reached: bool | None = None
+        self._last_ratio: float | None = None
+        self._last_teleop: tuple[bool, float] | None = None
+        self._stamps: list[Any] = []
+        self._fault_reason = ""
         self._mtm_name = mtm
         self._hand = hand
         self._pedals = pedals
         self.mtm: SimulatedMTM | None = None
+        self.teleop = ConsoleTeleop(enabled=bool(console_teleop and mtm))
         self.rospy: Any = None
+        self._t0 = time.perf_counter()
+        self._start_tip = self._tip_now()
+
+    def _now(self) -> float:
+        return time.perf_counter() - self._t0
+
+    def _tip_now(self) -> tuple[list[float], float]:
+        sim = self.env.sim
+        return [float(v) for v in sim.tip_position()], float(sim.tip_yaw())
 
     def _build(self, target: str, obstacle: str) -> None:
         from cosurgeon.envs.peg_transfer import PegTransferEnv
@@ -291,68 +399,65 @@ class VirtualDVRK:
         self._steps_done = 0
 
     # ------------------------------------------------------------------------------------------------ callbacks
+    def _arm(self, fn: Callable[..., list[tuple[str, str]]], *args: Any) -> None:
+        """Run a :class:`VirtualPSM` command under the lock, keeping the messages it sends."""
+        with self._lock:
+            self._msgs.extend(fn(*args, self._now()))
+
+    def _finite_pose(self, msg: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        try:
+            p, r = pose_of(msg)
+        except CosurgeonError:
+            return None
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(r))):
+            return None
+        return p, r
+
     def _on_servo_cp(self, msg: Any) -> None:
-        p, q = msg.pose.position, msg.pose.orientation
-        vals = (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
         with self._lock:
             self.stats.servo_received += 1
-            if not all(math.isfinite(v) for v in vals):
+            pose = self._finite_pose(msg)
+            if pose is None:
                 self.stats.ignored_nonfinite += 1
                 return
             stamp = msg.header.stamp.to_sec()
             if 0.0 < stamp < self._reset_stamp:  # sent before the last reset: not for this trial
                 self.stats.ignored_before_reset += 1
                 return
-            if self._state != "ENABLED":
-                self.stats.ignored_not_enabled += 1
-                return
-            try:
-                yaw = yaw_of(matrix_from_quaternion(q.x, q.y, q.z, q.w))
-            except CosurgeonError:
-                self.stats.ignored_nonfinite += 1
-                return
-            self._goal = (p.x + self._rcm[0], p.y + self._rcm[1], p.z + self._rcm[2])
-            self._goal_yaw = yaw
+            if not self.psm.machine.ready:
+                self.stats.ignored_not_ready += 1
+            self._msgs.extend(self.psm.servo_cp(pose[0], pose[1], self._now()))
 
-    def _on_jaw(self, msg: Any) -> None:
-        if not msg.position or not math.isfinite(msg.position[0]):
+    def _on_move_cp(self, msg: Any) -> None:
+        pose = self._finite_pose(msg)
+        if pose is None:
+            with self._lock:
+                self._msgs.append(("warning", f"{self.name}: move_cp goal is not a finite pose"))
             return
-        with self._lock:
-            if self._state != "ENABLED":
-                self.stats.ignored_not_enabled += 1
-                return
-            self._jaw_goal = float(msg.position[0]) < self.env.sim.jaw_open_angle / 2.0
+        self._arm(self.psm.move_cp, pose[0], pose[1])
 
-    def _set_state(self, state: str) -> None:
-        if state != self._state:
-            self._state = state
-            self._state_changed = True
-            if state != "ENABLED":
-                self._goal, self._jaw_goal = None, None  # hold where it is; a re-enabled arm starts from there
+    def _on_joints(self, msg: Any, kind: str) -> None:
+        if kind in ("servo_jf", "jaw/servo_jf"):
+            self._arm(self.psm.effort, kind)
+            return
+        if kind.startswith("jaw/"):
+            angle = float(msg.position[0]) if msg.position else math.nan
+            with self._lock:
+                self._msgs.extend(self.psm.jaw_servo_jp(angle, self._now(), move=kind == "jaw/move_jp"))
+            return
+        relative = kind.endswith("jr")
+        with self._lock:
+            now = self._now()
+            if kind.startswith("servo"):
+                self._msgs.extend(self.psm.servo_jp(list(msg.position), now, relative=relative))
+            else:
+                self._msgs.extend(self.psm.move_jp(list(msg.position), now, relative=relative))
 
     def _on_state_command(self, msg: Any) -> None:
-        cmd = str(msg.string).strip().lower()
-        with self._lock:
-            s = self._state
-            if cmd == "disable":
-                self._set_state("DISABLED")
-                self._fault_reason = ""
-            elif cmd in ("enable", "home") and s in ("DISABLED", "ENABLED"):
-                self._homed = True
-                self._state_changed = True
-                self._set_state("ENABLED")
-            elif cmd == "unhome":
-                self._homed = False
-                self._state_changed = True
-            elif cmd == "pause" and s == "ENABLED":
-                self._set_state("PAUSED")
-            elif cmd == "resume" and s == "PAUSED":
-                self._set_state("ENABLED")
+        self._arm(self.psm.state_command, str(msg.string))
 
     def _on_fault(self, msg: Any) -> None:
-        with self._lock:
-            self._fault_reason = str(msg.data) or "injected"
-            self._set_state("FAULT")
+        self._arm(self.psm.inject_fault, str(msg.data) or "injected fault")
 
     def _on_mute(self, msg: Any) -> None:
         seconds = float(msg.data)
@@ -367,6 +472,16 @@ class VirtualDVRK:
         with self._lock:
             self._resets.append(req if isinstance(req, dict) else {"error": "reset request must be a JSON object"})
 
+    def _on_teleop_enable(self, msg: Any) -> None:
+        with self._lock:
+            self.teleop.enabled = bool(msg.data) and self.mtm is not None
+
+    def _on_teleop_scale(self, msg: Any) -> None:
+        v = float(msg.data)
+        if math.isfinite(v) and v > 0:
+            with self._lock:
+                self.teleop.scale = v
+
     # ----------------------------------------------------------------------------------------------------- loop
     def _handle_reset(self, req: dict[str, Any]) -> None:
         self._reset_id = str(req.get("id")) if req.get("id") is not None else None
@@ -375,16 +490,18 @@ class VirtualDVRK:
             return
         target = req.get("target") or self.target
         obstacle = req.get("obstacle") or self.obstacle
-        try:
-            if (target, obstacle) != (self.target, self.obstacle):
-                self._build(str(target), str(obstacle))
-            seed = req.get("seed")
-            self.env.reset(seed=None if seed is None else int(seed), options=req.get("options") or None)
-        except (CosurgeonError, ValueError, TypeError) as exc:
-            self._error = str(exc)
-            return
         with self._lock:
-            self._goal, self._jaw_goal = None, None
+            try:
+                if (target, obstacle) != (self.target, self.obstacle):
+                    self._build(str(target), str(obstacle))
+                seed = req.get("seed")
+                self.env.reset(seed=None if seed is None else int(seed), options=req.get("options") or None)
+            except (CosurgeonError, ValueError, TypeError) as exc:
+                self._error = str(exc)
+                self.psm.attach(self.env.sim)
+                return
+            self.psm.attach(self.env.sim)
+            self._start_tip = self._tip_now()
             self._reset_stamp = self.rospy.Time.now().to_sec()
             self._events = []
         self._reset_count += 1
@@ -393,7 +510,6 @@ class VirtualDVRK:
         self._steps_done = 0
 
     def _step_physics(self, now: float) -> None:
-        sim = self.env.sim
         dt = self.layout.timestep
         owed = int((now - self._steps_anchor) / dt) - self._steps_done
         if owed > self.max_catchup:
@@ -403,49 +519,102 @@ class VirtualDVRK:
         if owed <= 0:
             return
         with self._lock:
-            goal, yaw, jaw = self._goal, self._goal_yaw, self._jaw_goal
-        if goal is None:
-            sp = sim.tip_setpoint
-            goal, yaw = (float(sp[0]), float(sp[1]), float(sp[2])), float(sim.yaw_setpoint)
-        events = sim.advance(goal, yaw, sim.jaw_closed if jaw is None else jaw, owed * dt)
+            events, msgs = self.psm.advance(owed * dt, self._now())
+            self._msgs.extend(msgs)
+            self._teleop_step()
         self._steps_done += owed
         self.stats.physics_steps += owed
         if events:
             self._events.extend({"kind": e.kind, "time": e.time, **_plain(e.detail)} for e in events)
 
-    def _pose_msg(self, msg: Any, stamp: Any, p_world: NDArray[np.float64], rot: NDArray[np.float64]) -> Any:
+    def _teleop_step(self) -> None:
+        """The console's teleoperation: the MTM's motion, scaled, onto the PSM's setpoint (when it follows)."""
+        mtm = self.mtm
+        if mtm is None:
+            return
+        s = mtm.model.sample()
+        d = self.teleop.step(mtm.model, bool(s.coag), bool(s.clutch), self.psm.machine.ready)
+        if d is None or not np.any(d):
+            return
+        sp = self.psm.to_base(self.psm.local_setpoint())
+        self.stats.teleop_writes += 1
+        self._msgs.extend(self.psm.servo_cp(sp[:3, 3] + d, sp[:3, :3], self._now()))
+
+    def _stamped(self, msg: Any, stamp: Any) -> Any:
         msg.header.stamp = stamp
-        pos = msg.pose.position
-        pos.x, pos.y, pos.z = (float(v) for v in (p_world - self._rcm))
-        o = msg.pose.orientation
-        o.x, o.y, o.z, o.w = quaternion_from_matrix(rot)
         return msg
 
     def _publish_motion(self, stamp: Any) -> None:
-        sim = self.env.sim
-        self._pub["measured_cp"].publish(self._pose_msg(self._msg_meas, stamp, sim.tip_position(), sim.tip_rotation()))
-        sp_rot = tip_down_rotation(float(sim.yaw_setpoint))
-        self._pub["setpoint_cp"].publish(self._pose_msg(self._msg_setp, stamp, sim.tip_setpoint, sp_rot))
-        js = self._msg_js
-        js.header.stamp = stamp
-        js.position = sim.joint_positions().tolist()
-        self._pub["measured_js"].publish(js)
-        jm = self._msg_jaw
-        jm.header.stamp = stamp
-        jm.position = [sim.jaw_angle()]
-        self._pub["jaw/measured_js"].publish(jm)
-        jsp = self._msg_jaw_sp
-        jsp.header.stamp = stamp
-        jsp.position = [float(sim.jaw_setpoint)]
-        self._pub["jaw/setpoint_js"].publish(jsp)
+        arm, pub, cp = self.psm, self._pub, self._cp_cls
+        with self._lock:
+            joint_ok, cart_ok = arm.joint_valid, arm.cartesian_valid
+            q, qd, q_sp = arm.measured_jp(), arm.measured_jv(), arm.setpoint_jp()
+            jaw, jaw_sp = arm.jaw_measured()
+            if cart_ok:
+                local_m, local_s = arm.local_measured(), arm.local_setpoint()
+                spatial, body = arm.jacobians()
+        if not joint_ok:
+            return
+        js = self._js_cls
+        pub["measured_js"].publish(self._stamped(fill_joint_state(js(), q, qd, np.zeros(6), JOINT_NAMES), stamp))
+        pub["setpoint_js"].publish(self._stamped(fill_joint_state(js(), q_sp, (), (), JOINT_NAMES), stamp))
+        pub["jaw/measured_js"].publish(self._stamped(fill_joint_state(js(), [jaw], (), (), ["jaw"]), stamp))
+        pub["jaw/setpoint_js"].publish(self._stamped(fill_joint_state(js(), [jaw_sp], (), (), ["jaw"]), stamp))
+        if not cart_ok:
+            return
+        base_m, base_s = arm.to_base(local_m), arm.to_base(local_s)
+        for key, t in (
+            ("measured_cp", base_m),
+            ("setpoint_cp", base_s),
+            ("local/measured_cp", local_m),
+            ("local/setpoint_cp", local_s),
+        ):
+            pub[key].publish(self._stamped(fill_pose(cp(), t[:3, 3], t[:3, :3]), stamp))
+        v = spatial @ qd
+        tw = self._twist_cls()
+        tw.header.stamp = stamp
+        tw.twist.linear.x, tw.twist.linear.y, tw.twist.linear.z = (float(x) for x in v[:3])
+        tw.twist.angular.x, tw.twist.angular.y, tw.twist.angular.z = (float(x) for x in v[3:])
+        pub["measured_cv"].publish(tw)
+        for key in ("spatial/measured_cf", "body/measured_cf"):
+            pub[key].publish(self._stamped(self._wrench_cls(), stamp))
+        pub["spatial/jacobian"].publish(fill_jacobian(self._array_cls(), self._dim_cls, spatial))
+        pub["body/jacobian"].publish(fill_jacobian(self._array_cls(), self._dim_cls, body))
 
-    def _publish_state(self, stamp: Any) -> None:
-        msg = self._op_cls()
-        msg.header.stamp = stamp
-        msg.state = self._state
-        msg.is_homed = self._homed
-        msg.is_busy = False
+    def _publish_state(self) -> bool:
+        """Publish the messages, and ``operating_state`` (and the state names) when they changed; returns whether the
+        operating state changed."""
+        with self._lock:
+            msgs, self._msgs = self._msgs, []
+            status = self.psm.status()
+            state_name, desired = self.psm.machine.state, self.psm.machine.desired
+            goal_reached, self.psm.goal_reached = self.psm.goal_reached, None
+            ratio = self.psm.ratio
+            teleop = (self.teleop.enabled, self.teleop.scale)
+        for level, text in msgs:
+            self._pub[level].publish(self._str_cls(data=text))
+            if level == "error":
+                self._fault_reason = text
+        if goal_reached is not None:
+            self._pub["goal_reached"].publish(self._bool_cls(data=goal_reached))
+        if ratio != self._last_ratio:
+            self._last_ratio = ratio
+            self._pub["trajectory_j/ratio"].publish(self._float_cls(data=ratio))
+        if teleop != self._last_teleop and self.mtm is not None:
+            self._last_teleop = teleop
+            self._pub["console:teleop/enabled"].publish(self._bool_cls(data=teleop[0]))
+            self._pub["console:teleop/scale"].publish(self._float_cls(data=teleop[1]))
+        if state_name != self._last_state_name:
+            self._last_state_name = state_name
+            self._pub["current_state"].publish(self._str_cls(data=state_name))
+            self._pub["desired_state"].publish(self._str_cls(data=desired))
+        if status == self._last_status:
+            return False
+        self._last_status = status
+        msg = self._op_cls(state=status.state, is_homed=status.is_homed, is_busy=status.is_busy)
+        msg.header.stamp = _stamp_now(self.rospy, self._stamps)
         self._pub["operating_state"].publish(msg)
+        return True
 
     def scene(self) -> dict[str, Any]:
         """The scene message's content now (the events since the last message are added by the loop)."""
@@ -463,6 +632,7 @@ class VirtualDVRK:
             float(math.hypot(hole[0] - goal[0], hole[1] - goal[1])),
             on_goal,
         )
+        start_pos, start_yaw = self._start_tip
         return {
             "version": SCENE_VERSION,
             "frame": "task",
@@ -481,8 +651,10 @@ class VirtualDVRK:
             "block_location": sim.block_location,
             "stage": stage,
             "success": bool((not sim.grasped) and on_goal),
-            "operating_state": self._state,
-            "fault": self._fault_reason,
+            "start_tip": start_pos,
+            "start_yaw": start_yaw,
+            "operating_state": self.psm.status().state,
+            "fault": self._fault_reason if self.psm.machine.state == "FAULT" else "",
         }
 
     def _publish_scene(self, stamp: Any) -> None:
@@ -500,33 +672,96 @@ class VirtualDVRK:
         rospy, gm, sm, stdm, crtk = (m[k] for k in ("rospy", "geometry_msgs", "sensor_msgs", "std_msgs", "crtk_msgs"))
         self.rospy = ros.ensure_node("cosurgeon_virtual_dvrk")
         t = self.topics
-        self._op_cls = getattr(crtk, OPERATING_STATE_TYPE)
-        self._str_cls = stdm.String
-        self._pub = {
-            "measured_cp": rospy.Publisher(t["measured_cp"], gm.PoseStamped, queue_size=1, tcp_nodelay=True),
-            "setpoint_cp": rospy.Publisher(t["setpoint_cp"], gm.PoseStamped, queue_size=1, tcp_nodelay=True),
-            "measured_js": rospy.Publisher(t["measured_js"], sm.JointState, queue_size=1, tcp_nodelay=True),
-            "jaw/measured_js": rospy.Publisher(t["jaw/measured_js"], sm.JointState, queue_size=1, tcp_nodelay=True),
-            "jaw/setpoint_js": rospy.Publisher(t["jaw/setpoint_js"], sm.JointState, queue_size=1, tcp_nodelay=True),
-            "operating_state": rospy.Publisher(t["operating_state"], self._op_cls, queue_size=10, latch=True),
-            "scene": rospy.Publisher(t["scene"], stdm.String, queue_size=100, latch=True),
+        self._op_cls = getattr(crtk, self.op_type)
+        self._cp_cls = getattr(gm, self.cp_type)
+        self._str_cls, self._bool_cls, self._float_cls = stdm.String, stdm.Bool, stdm.Float64
+        self._js_cls, self._twist_cls, self._wrench_cls = sm.JointState, gm.TwistStamped, gm.WrenchStamped
+        self._array_cls, self._dim_cls = stdm.Float64MultiArray, stdm.MultiArrayDimension
+        types = {
+            "cp": self._cp_cls,
+            "operating_state": self._op_cls,
+            "crtk_msgs/StringStamped": crtk.StringStamped,
+            "sensor_msgs/JointState": sm.JointState,
+            "geometry_msgs/TwistStamped": gm.TwistStamped,
+            "geometry_msgs/WrenchStamped": gm.WrenchStamped,
+            "std_msgs/Empty": stdm.Empty,
+            "std_msgs/Bool": stdm.Bool,
+            "std_msgs/Float64": stdm.Float64,
+            "std_msgs/Float64MultiArray": stdm.Float64MultiArray,
+            "std_msgs/String": stdm.String,
         }
-        self._msg_meas, self._msg_setp = gm.PoseStamped(), gm.PoseStamped()
-        from cosurgeon.sim.psm import JOINT_NAMES
-
-        self._msg_js = sm.JointState(name=list(JOINT_NAMES))
-        self._msg_jaw = sm.JointState(name=["jaw"])
-        self._msg_jaw_sp = sm.JointState(name=["jaw"])
-        self._subs = [
-            rospy.Subscriber(t["servo_cp"], gm.PoseStamped, self._on_servo_cp, queue_size=1, tcp_nodelay=True),
-            rospy.Subscriber(t["jaw/servo_jp"], sm.JointState, self._on_jaw, queue_size=1, tcp_nodelay=True),
-            rospy.Subscriber(t["state_command"], crtk.StringStamped, self._on_state_command, queue_size=10),
+        fast = {"measured_cp", "setpoint_cp", "measured_js", "setpoint_js", "jaw/measured_js", "jaw/setpoint_js"}
+        latched = {"operating_state", "trajectory_j/ratio", "current_state", "desired_state"}
+        self._pub = {}
+        for name, kind, direction in (*PSM_TOPICS, *ARM_EXTRA_TOPICS):
+            if direction == "pub":
+                self._pub[name] = rospy.Publisher(
+                    t[name], types[kind], queue_size=1 if name in fast else 50, latch=name in latched,
+                    tcp_nodelay=name in fast,
+                )  # fmt: skip
+        self._pub["scene"] = rospy.Publisher(t["scene"], stdm.String, queue_size=100, latch=True)
+        handlers: dict[str, Callable[[Any], None]] = {
+            "state_command": self._on_state_command,
+            "servo_cp": self._on_servo_cp,
+            "move_cp": self._on_move_cp,
+            "hold": lambda msg: self._arm(self.psm.hold),
+            "free": lambda msg: self._arm(self.psm.free),
+            "spatial/servo_cf": lambda msg: self._arm(self.psm.effort, "spatial/servo_cf"),
+            "body/servo_cf": lambda msg: self._arm(self.psm.effort, "body/servo_cf"),
+            "body/set_cf_orientation_absolute": lambda msg: setattr(self.psm, "cf_orientation_absolute", msg.data),
+            "use_gravity_compensation": lambda msg: setattr(self.psm, "gravity_compensation", msg.data),
+            "trajectory_j/set_ratio": lambda msg: self._arm(lambda r, now: self.psm.set_ratio(r), float(msg.data)),
+            "emulate_tool_present": lambda msg: None,  # the virtual PSM always has its tool
+        }
+        self._subs = []
+        for name, kind, direction in PSM_TOPICS:
+            if direction != "sub":
+                continue
+            if kind == "sensor_msgs/JointState":
+                sub = rospy.Subscriber(t[name], sm.JointState, self._on_joints, name, queue_size=1, tcp_nodelay=True)
+            else:
+                sub = rospy.Subscriber(t[name], types[kind], handlers[name], queue_size=10, tcp_nodelay=True)
+            self._subs.append(sub)
+        self._subs += [
             rospy.Subscriber(t["inject_fault"], stdm.String, self._on_fault, queue_size=10),
             rospy.Subscriber(t["mute"], stdm.Float64, self._on_mute, queue_size=10),
             rospy.Subscriber(t["reset"], stdm.String, self._on_reset, queue_size=10),
         ]
         if self._mtm_name:
-            self.mtm = SimulatedMTM(self._mtm_name, self._hand, self._pedals)
+            self.mtm = SimulatedMTM(
+                self._mtm_name,
+                self._hand,
+                self._pedals,
+                self.start_state,
+                self.cp_type,
+                self.op_type,
+                self.psm.config.homing_time,
+            )
+            ct = self.console_topics
+            self._pub["console:teleop/enabled"] = rospy.Publisher(
+                ct["teleop/enabled"], stdm.Bool, queue_size=5, latch=True
+            )
+            self._pub["console:teleop/scale"] = rospy.Publisher(
+                ct["teleop/scale"], stdm.Float64, queue_size=5, latch=True
+            )
+            for key in ("operator_present", "clutch", "camera"):
+                self._pub[f"console:{key}"] = rospy.Publisher(ct[key], sm.Joy, queue_size=5, latch=True)
+            self._subs += [
+                rospy.Subscriber(ct["teleop/enable"], stdm.Bool, self._on_teleop_enable, queue_size=5),
+                rospy.Subscriber(ct["teleop/set_scale"], stdm.Float64, self._on_teleop_scale, queue_size=5),
+            ]
+            self._console_pedals = Pedals()
+
+    def _publish_console(self, stamp: Any) -> None:
+        """The console's copies of the pedals: ``clutch``, ``camera`` and ``operator_present`` (COAG)."""
+        mtm = self.mtm
+        if mtm is None or mtm.paused:
+            return
+        for k, pressed in self._console_pedals.changes(mtm.model.sample()):
+            joy = mtm._joy_cls()
+            joy.header.stamp = stamp
+            joy.buttons = [1 if pressed else 0]
+            self._pub[f"console:{'operator_present' if k == 'coag' else k}"].publish(joy)
 
     def run(
         self,
@@ -546,12 +781,15 @@ class VirtualDVRK:
         """
         self._connect()
         rospy = self.rospy
-        loop = RateLoop(1.0 / self.rate, spin=0.0)
+        # Cycles at least as often as the physics steps, and a whole number of them per publishing period.
+        per_publish = max(1, math.ceil(self.publish_period / self.layout.timestep - 1e-9))
+        loop = RateLoop(self.publish_period / per_publish, spin=0.0)
         stop = stop or threading.Event()
         t_start = time.perf_counter()
         self._steps_anchor = t_start
         self._steps_done = 0
         last_scene = -math.inf
+        cycle = 0
         if on_ready is not None:
             on_ready(self)
         try:
@@ -565,17 +803,17 @@ class VirtualDVRK:
                     self._handle_reset(req)
                 self._step_physics(now)
                 stamp = rospy.Time.now()
-                if now >= self._mute_until:
+                motion_due = cycle % per_publish == 0
+                cycle += 1
+                if motion_due and now >= self._mute_until:
                     self._publish_motion(stamp)
-                with self._lock:
-                    changed, self._state_changed = self._state_changed, False
-                if changed:
-                    self._publish_state(stamp)
+                changed = self._publish_state()
                 if resets or changed or self._events or now - last_scene >= self.scene_period:
                     self._publish_scene(stamp)
                     last_scene = now
                 if self.mtm is not None:
-                    self.mtm.publish(stamp)
+                    self.mtm.publish(stamp, motion=motion_due)
+                    self._publish_console(stamp)
                 self.stats.cycles += 1
         finally:
             self.stats.wall_time = time.perf_counter() - t_start
