@@ -21,6 +21,7 @@ import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -162,6 +163,11 @@ class Server:
     proc: subprocess.Popen[bytes]
     log: Path
 
+    @property
+    def console(self) -> str:
+        """The console's namespace (beside the arm, as serve-sim puts it)."""
+        return "/" + self.arm.rpartition("/")[0] + "/console"
+
     def stop(self) -> str:
         """Stop it (SIGTERM, as Ctrl-C would) and return its output."""
         if self.proc.poll() is None:
@@ -221,3 +227,41 @@ def bring_up(arm: str) -> None:
         if r.operating_state() == "FAULT":
             r.disable()
         r.bring_up()
+
+
+class Counter:
+    """Counts the messages on a topic (a second subscriber in this process)."""
+
+    def __init__(self, topic: str, cls: Any) -> None:
+        self.times: list[float] = []
+        self.msgs: list[Any] = []
+        self.last: Any = None
+        self._sub = ros.import_rospy().Subscriber(topic, cls, self._cb, queue_size=100)
+
+    def _cb(self, msg: Any) -> None:
+        self.times.append(time.perf_counter())
+        self.msgs.append(msg)
+        self.last = msg
+
+    def wait_connected(self, timeout: float = 5.0) -> None:
+        end = time.monotonic() + timeout
+        while self._sub.get_num_connections() == 0 and time.monotonic() < end:
+            time.sleep(0.01)
+
+    def close(self) -> None:
+        self._sub.unregister()
+
+
+def publish_once(topic: str, cls: Any, msg: Any) -> float:
+    """Publish one message once a subscriber is connected (ROS 1 drops messages sent before that); returns the time it
+    was sent [s, time.perf_counter]."""
+    rospy = ros.import_rospy()
+    pub = rospy.Publisher(topic, cls, queue_size=5)
+    end = time.monotonic() + 5.0
+    while pub.get_num_connections() == 0 and time.monotonic() < end:
+        time.sleep(0.01)
+    sent = time.perf_counter()
+    pub.publish(msg)
+    time.sleep(0.05)
+    pub.unregister()
+    return sent

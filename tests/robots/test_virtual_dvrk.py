@@ -20,7 +20,8 @@ from cosurgeon.robots.base import Robot, RobotTimeoutError, TipPose
 from cosurgeon.robots.crtk import CRTKConfig, CRTKRobot, RobotFaultError
 from cosurgeon.sim.peg_transfer import PegTransferSim
 from cosurgeon.sim.scene import SceneLayout, peg_positions
-from tests.robots.conftest import Server, bring_up, needs_ros
+from tests.robots.conftest import Counter, Server, bring_up, needs_ros
+from tests.robots.conftest import publish_once as _publish
 
 pytestmark = [
     needs_ros,
@@ -29,42 +30,6 @@ pytestmark = [
 ]
 
 START = {"tip_pos": [0.02, -0.01, 0.06], "tip_yaw": 0.4}
-
-
-class Counter:
-    """Counts the messages on a topic (a second subscriber in this process)."""
-
-    def __init__(self, topic: str, cls: Any) -> None:
-        self.times: list[float] = []
-        self.last: Any = None
-        self._sub = ros.import_rospy().Subscriber(topic, cls, self._cb, queue_size=100)
-
-    def _cb(self, msg: Any) -> None:
-        self.times.append(time.perf_counter())
-        self.last = msg
-
-    def wait_connected(self, timeout: float = 5.0) -> None:
-        end = time.monotonic() + timeout
-        while self._sub.get_num_connections() == 0 and time.monotonic() < end:
-            time.sleep(0.01)
-
-    def close(self) -> None:
-        self._sub.unregister()
-
-
-def _publish(topic: str, cls: Any, msg: Any) -> float:
-    """Publish one message once a subscriber is connected (ROS 1 drops messages sent before that); returns the time it
-    was sent [s, time.perf_counter]."""
-    rospy = ros.import_rospy()
-    pub = rospy.Publisher(topic, cls, queue_size=5)
-    end = time.monotonic() + 5.0
-    while pub.get_num_connections() == 0 and time.monotonic() < end:
-        time.sleep(0.01)
-    sent = time.perf_counter()
-    pub.publish(msg)
-    time.sleep(0.05)
-    pub.unregister()
-    return sent
 
 
 @pytest.fixture
