@@ -317,7 +317,11 @@ def test_the_mtm_stays_rigid_until_it_is_freed(enabled_server: Server) -> None:
     op = MTMOperator(mapping)
     op.connect()
     try:
-        assert op.link is not None and op.link.status().state == "ENABLED"
+        assert op.link is not None
+        end = time.monotonic() + 5.0
+        while op.link.state.count == 0 and time.monotonic() < end:
+            time.sleep(0.01)
+        assert op.link.status() == ("ENABLED", False, False)
         assert op.read(ctx).valid is False  # an MTM that is not homed publishes no measured_cp
         op.link.bring_up(5.0, 20.0)
 
@@ -340,3 +344,24 @@ def test_the_mtm_stays_rigid_until_it_is_freed(enabled_server: Server) -> None:
         assert path(0.3) < 1e-6  # held again
     finally:
         op.disconnect()
+
+
+def test_dvrk_start_cli_brings_the_arm_up_and_times_it(enabled_server: Server) -> None:
+    import json
+    import subprocess
+    import sys
+
+    from tests.robots.conftest import REPO
+
+    out = subprocess.run(
+        [sys.executable, "-m", "cosurgeon.cli.main", "dvrk", "start", "--arm", enabled_server.arm, "--json"],
+        env=dict(os.environ),
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    res = json.loads(out.stdout)
+    assert res["status"] == "ENABLED (homed, idle)" and res["cp_type"] == "PoseStamped"
+    assert 0.9 < res["enable_home_s"] < 5.0 and res["total_s"] >= res["enable_home_s"]

@@ -1,4 +1,5 @@
-"""``cosurgeon dvrk``: the dVRK over ROS 1 (CRTK). ``serve-sim`` runs the virtual dVRK; ``bench`` measures the loop.
+"""``cosurgeon dvrk``: the dVRK over ROS 1 (CRTK). ``serve-sim`` runs the virtual dVRK; ``start`` brings an arm up
+(enable, home) and times it; ``bench`` measures the loop.
 
 Thin, like the rest of the CLI: parse, call :mod:`cosurgeon.robots.virtual_dvrk` / :mod:`cosurgeon.bench.ros`, print.
 See ``docs/dvrk.md``.
@@ -148,6 +149,7 @@ def bench_cmd(arm: str, rates: str, seconds: float, as_json: bool) -> None:
         rate_list = [float(r) for r in rates.split(",") if r.strip()]
     except ValueError:
         raise ConfigError(f"--rates must be numbers separated by commas, got {rates!r}") from None
+    _bring_up(arm)  # the loop-back only enables; a dVRK arm accepts servo_cp once homed
     result = bench_ros_loopback(arm, rates=rate_list, seconds=seconds)
     if as_json:
         click.echo(json.dumps(result, indent=2 if sys.stdout.isatty() else None))
@@ -159,3 +161,37 @@ def bench_cmd(arm: str, rates: str, seconds: float, as_json: bool) -> None:
             f"({r['lost']} of {r['probes']} superseded); tick lateness p50 {r['jitter_p50_ms'] * 1e3:.0f} us, "
             f"p99 {r['jitter_p99_ms'] * 1e3:.0f} us, max {r['jitter_max_ms'] * 1e3:.0f} us, {r['missed_ticks']} missed"
         )
+
+
+def _bring_up(arm: str) -> None:
+    from cosurgeon.robots.crtk import CRTKRobot, parse_robot_spec
+
+    with CRTKRobot(parse_robot_spec(f"crtk:{arm}")) as robot:
+        robot.bring_up()
+
+
+@dvrk.command("start")
+@click.option("--arm", default="PSM1", show_default=True, help="The arm's ROS namespace (a dVRK console or serve-sim).")
+@click.option(
+    "--from-disabled/--as-is",
+    default=True,
+    show_default=True,
+    help="Disable the arm first, so the time covers powering and homing (--as-is: bring it up from where it is).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def start_cmd(arm: str, from_disabled: bool, as_json: bool) -> None:
+    """Bring an arm up as a dVRK script does (enable, home); time enable -> first accepted servo_cp (moves 0.5 mm)."""
+    from cosurgeon.robots.crtk import CRTKRobot, parse_robot_spec, time_to_first_servo
+
+    name = parse_robot_spec(f"crtk:{arm}")
+    with CRTKRobot(name) as robot:
+        t = time_to_first_servo(robot, from_disabled=from_disabled)
+        status = robot.status()
+    result = {"arm": name, "cp_type": robot.cp_type, "status": status.describe(), **{f"{k}_s": v for k, v in t.items()}}
+    if as_json:
+        click.echo(json.dumps(result, indent=2 if sys.stdout.isatty() else None))
+        return
+    click.echo(
+        f"/{name} is {status.describe()}: enable + home {t['enable_home']:.2f} s, first accepted servo_cp "
+        f"{t['first_servo'] * 1e3:.0f} ms after, {t['total']:.2f} s from enable"
+    )

@@ -1,7 +1,7 @@
 """A dVRK master tool manipulator (MTM) and the surgeon console's foot pedals over ROS 1 / CRTK, as an operator.
 
 Topics (dVRK 2.x API, jhu-dvrk/sawIntuitiveResearchKit wiki "API 2.x": Arms/All ``measured_cp``, MTM
-``gripper/measured_js``, Console/Foot pedals; see :func:`cosurgeon.robots.crtk.mtm_topics`):
+``gripper/measured_js``, Console/Foot pedals; see :func:`cosurgeon.robots.topics.mtm_topics`):
 
 ==============================  =========================  ==================================================
 topic                           type                       used for
@@ -141,7 +141,8 @@ class MTMOperator(Connectable):
         if self._subs:
             return
         from cosurgeon.robots import ros
-        from cosurgeon.robots.crtk import ArmLink, arm_message_types, mtm_topics
+        from cosurgeon.robots.link import ArmLink, arm_message_types
+        from cosurgeon.robots.topics import mtm_topics
 
         m = ros.ros_modules()
         rospy = ros.ensure_node("cosurgeon_mtm")

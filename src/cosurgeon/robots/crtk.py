@@ -47,11 +47,9 @@ import contextlib
 import json
 import logging
 import math
-import re
 import threading
 import time
 import uuid
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -63,16 +61,12 @@ from cosurgeon.envs.observation import build_observation
 from cosurgeon.errors import ConfigError, InvalidActionError, StartStateError
 from cosurgeon.geometry import clamp_to_box
 from cosurgeon.robots.base import Stamped, TaskStatus, TipPose
-from cosurgeon.robots.lifecycle import (
-    ArmFaultError,
-    ArmMessage,
-    ArmStateError,
-    ArmStatus,
-    ConsoleTeleopError,
-    RobotFaultError,
-    fault_of,
-)
+from cosurgeon.robots.clock import RateLoop
+from cosurgeon.robots.frames import Registration, yaw_of
+from cosurgeon.robots.lifecycle import ArmFaultError, ArmStateError, ArmStatus, ConsoleTeleopError, RobotFaultError
+from cosurgeon.robots.link import ArmLink, Latest, arm_message_types
 from cosurgeon.robots.setpoint import StreamLimits, bound_jaw, bound_setpoint
+from cosurgeon.robots.topics import arm_topics, console_topics, default_console, mtm_topics, parse_robot_spec
 from cosurgeon.robots.wire import CP_TYPES, fill_pose, matrix_from_quaternion, pose_of, quaternion_from_matrix
 from cosurgeon.sim.events import FAILURE_KINDS
 from cosurgeon.sim.psm import tip_down_rotation
@@ -98,6 +92,7 @@ __all__ = [
     "mtm_topics",
     "parse_robot_spec",
     "quaternion_from_matrix",
+    "time_to_first_servo",
     "yaw_of",
 ]
 
@@ -106,238 +101,6 @@ SCENE_VERSION = 1
 #: The operating-state message class the clients subscribe with when the arm's type is not known: crtk_msgs 1.3's
 #: name (``crtk_msgs/operating_state`` before 1.1; same fields and md5sum, see :mod:`cosurgeon.robots.wire`).
 OPERATING_STATE_TYPE = "OperatingState"
-_ARM_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
-
-
-# --------------------------------------------------------------------------------------------------------- names
-def parse_robot_spec(spec: str) -> str:
-    """The arm name of a robot spec ``"crtk:<ARM>"`` (e.g. ``"crtk:PSM1"`` -> ``"PSM1"``).
-
-    The arm is a ROS namespace such as ``PSM1``, ``PSM2`` or ``dvrk/PSM1`` (letters, digits, ``_``, ``/``).
-
-    Raises:
-        ConfigError: not of that form.
-    """
-    if not isinstance(spec, str) or not spec.startswith("crtk:"):
-        raise ConfigError(f"robot spec {spec!r} is not a CRTK arm: use crtk:<ARM>, e.g. crtk:PSM1")
-    arm = spec[len("crtk:") :].strip().strip("/")
-    if not _ARM_RE.match(arm):
-        raise ConfigError(f"robot spec {spec!r} names no valid arm: use crtk:<ARM> with a ROS name, e.g. crtk:PSM1")
-    return arm
-
-
-def arm_topics(arm: str) -> dict[str, str]:
-    """The topic names of ``arm`` (``"PSM1"`` -> ``{"measured_cp": "/PSM1/measured_cp", ...}``).
-
-    Keys: every topic of :data:`~cosurgeon.robots.wire.PSM_TOPICS` (what dvrk_python's ``psm`` creates) and
-    :data:`~cosurgeon.robots.wire.ARM_EXTRA_TOPICS` (``error``, ``warning``, ``status``...), and cosurgeon's
-    (``scene``, ``reset``, ``inject_fault``, ``mute``, under ``<arm>/cosurgeon/``).
-    """
-    from cosurgeon.robots.wire import ARM_EXTRA_TOPICS, PSM_TOPICS
-
-    ns = "/" + arm.strip("/")
-    names = {k: f"{ns}/{k}" for k, _, _ in (*PSM_TOPICS, *ARM_EXTRA_TOPICS)}
-    names.update({k: f"{ns}/cosurgeon/{k}" for k in ("scene", "reset", "inject_fault", "mute")})
-    return names
-
-
-def default_console(arm: str) -> str:
-    """The dVRK console's namespace beside ``arm``: ``"PSM1"`` -> ``"/console"``, ``"lab/PSM1"`` ->
-    ``"/lab/console"`` (a dVRK system started under a ROS namespace puts its console there too)."""
-    parent = arm.strip("/").rpartition("/")[0]
-    return f"/{parent}/console" if parent else "/console"
-
-
-def console_topics(console: str = "/console") -> dict[str, str]:
-    """Topic names of the dVRK console (:data:`~cosurgeon.robots.wire.CONSOLE_TOPICS`: ``teleop/enable``,
-    ``teleop/enabled``, ``teleop/scale``, ``teleop/set_scale``, ``operator_present``, ``clutch``, ``camera``)."""
-    from cosurgeon.robots.wire import CONSOLE_TOPICS
-
-    ns = "/" + console.strip("/")
-    return {k: f"{ns}/{k}" for k, _, _ in CONSOLE_TOPICS}
-
-
-def mtm_topics(mtm: str = "MTMR", pedals: str = "/footpedals") -> dict[str, str]:
-    """Topic names of an MTM and the foot pedals (dVRK 2.x API: Arms/All, MTM, Console/Foot pedals).
-
-    Keys: ``operating_state``, ``state_command``, ``measured_cp``, ``setpoint_cp``, ``gripper/measured_js``,
-    ``use_gravity_compensation``, ``body/servo_cf``, ``body/set_cf_orientation_absolute``, ``hold``, ``free``,
-    ``lock_orientation``, ``unlock_orientation``, ``orientation_locked``, ``error``, ``warning``, ``status``; the pedals
-    ``clutch``, ``camera``, ``coag``; and cosurgeon's ``pause`` (under ``<mtm>/cosurgeon/``).
-
-    Args:
-        mtm: the MTM's namespace (``MTMR``, ``MTML``).
-        pedals: the foot pedals' namespace (the dVRK's is ``/footpedals``).
-    """
-    ns = "/" + mtm.strip("/")
-    fp = "/" + pedals.strip("/")
-    own = (
-        "operating_state",
-        "state_command",
-        "measured_cp",
-        "setpoint_cp",
-        "gripper/measured_js",
-        "use_gravity_compensation",
-        "body/servo_cf",
-        "body/set_cf_orientation_absolute",
-        "hold",
-        "free",
-        "lock_orientation",
-        "unlock_orientation",
-        "orientation_locked",
-        "error",
-        "warning",
-        "status",
-    )
-    names = {k: f"{ns}/{k}" for k in own}
-    names.update({k: f"{fp}/{k}" for k in ("clutch", "camera", "coag")})
-    names["pause"] = f"{ns}/cosurgeon/pause"
-    return names
-
-
-# -------------------------------------------------------------------------------------------------------- frames
-def yaw_of(r: ArrayLike) -> float:
-    """Tool yaw [rad] of a tip rotation (3, 3): the angle of the tip's x axis in the xy plane.
-
-    The inverse of :func:`cosurgeon.sim.psm.tip_down_rotation` (and what ``PegTransferSim.tip_yaw`` measures).
-    """
-    m = np.asarray(r, dtype=np.float64).reshape(3, 3)
-    return math.atan2(float(m[1, 0]), float(m[0, 0]))
-
-
-@dataclass(frozen=True)
-class Registration:
-    """The rigid transform from the arm's base frame (the frame of its ``measured_cp``) to the task frame.
-
-    ``p_task = rotation @ p_base + translation``. For a PSM whose ``measured_cp`` is relative to its RCM, this is the
-    RCM-to-board registration that a real setup must calibrate (``docs/dvrk.md``); the virtual arm's is
-    :meth:`virtual`: identity rotation, translation = the RCM's position on the board.
-
-    Attributes:
-        rotation: rotation matrix (3, 3), row-major nested tuples.
-        translation: the base frame's origin in the task frame (3,) [m].
-    """
-
-    rotation: tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]] = (
-        (1.0, 0.0, 0.0),
-        (0.0, 1.0, 0.0),
-        (0.0, 0.0, 1.0),
-    )
-    translation: tuple[float, float, float] = (0.0, 0.0, 0.16)
-
-    def __post_init__(self) -> None:
-        r = np.asarray(self.rotation, dtype=np.float64)
-        t = np.asarray(self.translation, dtype=np.float64)
-        if r.shape != (3, 3) or t.shape != (3,) or not (np.all(np.isfinite(r)) and np.all(np.isfinite(t))):
-            raise ConfigError("Registration needs a finite 3x3 rotation and a finite 3-vector translation [m]")
-        if not np.allclose(r @ r.T, np.eye(3), atol=1e-6) or np.linalg.det(r) < 0:
-            raise ConfigError("Registration.rotation must be a proper rotation (orthonormal, det +1)")
-
-    @classmethod
-    def virtual(cls, layout: SceneLayout | None = None) -> Registration:
-        """The virtual dVRK's registration: identity rotation, translation = ``layout.rcm`` [m]."""
-        rcm = (layout or SceneLayout()).rcm
-        return cls(translation=(float(rcm[0]), float(rcm[1]), float(rcm[2])))
-
-    @property
-    def matrix(self) -> NDArray[np.float64]:
-        """The rotation as an array (3, 3)."""
-        return np.asarray(self.rotation, dtype=np.float64)
-
-    def to_task(self, p_base: ArrayLike, r_base: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Base-frame position (3,) [m] and rotation (3, 3) -> task-frame position and rotation."""
-        r = self.matrix
-        return r @ np.asarray(p_base, dtype=np.float64) + np.asarray(self.translation), r @ np.asarray(r_base)
-
-    def to_base(self, p_task: ArrayLike, r_task: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Task-frame position (3,) [m] and rotation (3, 3) -> base-frame position and rotation."""
-        r = self.matrix
-        p = r.T @ (np.asarray(p_task, dtype=np.float64) - np.asarray(self.translation))
-        return p, r.T @ np.asarray(r_task, dtype=np.float64)
-
-
-# ------------------------------------------------------------------------------------------------------ the clock
-class RateLoop:
-    """A fixed-rate loop on the wall clock: :meth:`sleep` waits for the next period boundary.
-
-    Deadlines are ``t0 + k * period`` (no drift). The wait sleeps until ``spin`` before the deadline and then spins,
-    which keeps the wake-up jitter in the tens of microseconds at a small CPU cost (``spin / period``). When the caller
-    overran by more than a period, the deadlines it overran are counted as missed and the latest of them is served at
-    once (no sleep while behind); the schedule stays on the same grid.
-
-    Args:
-        period: loop period [s].
-        spin: busy-wait before each deadline [s] (0 for sleep only).
-        history: how many wake-up records to keep.
-        clock: monotonic clock [s] (tests inject one).
-        sleep: sleep function [s].
-    """
-
-    def __init__(
-        self,
-        period: float,
-        spin: float = 0.0005,
-        history: int = 100_000,
-        clock: Callable[[], float] = time.perf_counter,
-        sleep: Callable[[float], None] = time.sleep,
-    ) -> None:
-        if not (math.isfinite(period) and period > 0):
-            raise ConfigError(f"the loop period must be a positive number of seconds, got {period!r}")
-        if not (math.isfinite(spin) and spin >= 0):
-            raise ConfigError(f"spin must be >= 0 s, got {spin!r}")
-        self.period = float(period)
-        self.spin = float(spin)
-        self._clock = clock
-        self._sleep = sleep
-        #: Wake-up times [s, clock] of each tick.
-        self.wakes: deque[float] = deque(maxlen=history)
-        #: Wake-up minus deadline [s] of each tick.
-        self.lateness: deque[float] = deque(maxlen=history)
-        self.missed = 0
-        self.start()
-
-    def start(self) -> None:
-        """(Re)anchor the schedule at now; the next deadline is one period ahead."""
-        self._t0 = self._clock()
-        self._k = 0
-
-    def sleep(self) -> float:
-        """Wait for the next deadline and return the wake-up time [s]."""
-        self._k += 1
-        deadline = self._t0 + self._k * self.period
-        now = self._clock()
-        if now > deadline + self.period:  # overran by at least a whole period: skip those deadlines
-            skipped = int((now - deadline) / self.period)
-            self.missed += skipped
-            self._k += skipped
-            deadline = self._t0 + self._k * self.period
-        remaining = deadline - now
-        if remaining > self.spin:
-            self._sleep(remaining - self.spin)
-        while True:
-            now = self._clock()
-            if now >= deadline:
-                break
-        self.wakes.append(now)
-        self.lateness.append(now - deadline)
-        return now
-
-    def stats(self) -> dict[str, float]:
-        """Jitter of the recorded ticks: ``p50_ms``, ``p99_ms``, ``max_ms`` of wake-up lateness, ``missed``, ``ticks``,
-        and ``interval_std_ms``, the standard deviation of the intervals between wake-ups."""
-        late = np.asarray(self.lateness, dtype=np.float64) * 1e3
-        wakes = np.asarray(self.wakes, dtype=np.float64)
-        intervals = np.diff(wakes) * 1e3 if wakes.size > 1 else np.zeros(1)
-        if late.size == 0:
-            late = np.zeros(1)
-        return {
-            "ticks": float(len(self.lateness)),
-            "missed": float(self.missed),
-            "p50_ms": float(np.percentile(late, 50)),
-            "p99_ms": float(np.percentile(late, 99)),
-            "max_ms": float(late.max()),
-            "interval_std_ms": float(intervals.std()),
-        }
 
 
 # ------------------------------------------------------------------------------------------------------ the client
@@ -424,220 +187,12 @@ class CRTKConfig:
 
 
 @dataclass
-class _Latest:
-    """The latest message of a topic, with its arrival time [s, time.perf_counter]."""
-
-    msg: Any = None
-    arrived: float = -math.inf
-    count: int = 0
-
-
-@dataclass
 class _Scene:
     data: dict[str, Any] = field(default_factory=dict)
     arrived: float = -math.inf
 
 
 _log = logging.getLogger("cosurgeon.dvrk")
-
-
-def arm_message_types(
-    ros: Any,
-    arm: str,
-    timeout: float,
-    cp_type: str = "auto",
-    uri: str | None = None,
-    check_alive: Callable[[], None] | None = None,
-) -> tuple[str, str]:
-    """The class names of ``arm``'s ``_cp`` topics and of its ``operating_state``, from what the ROS master says it
-    advertises: ``("PoseStamped" or "TransformStamped", "OperatingState" or "operating_state")``. ``cp_type`` other
-    than ``"auto"`` is taken as given.
-
-    Raises:
-        RosTimeoutError: the arm advertises neither within ``timeout`` [s].
-        ConfigError: its ``measured_cp`` is of neither ``_cp`` type.
-    """
-    ns = "/" + arm.strip("/")
-    op_topic, cp_topic = f"{ns}/operating_state", f"{ns}/measured_cp"
-    end = time.perf_counter() + timeout
-    while True:
-        types = ros.topic_types(uri, 0.5)
-        if op_topic in types and (cp_type != "auto" or cp_topic in types):
-            break
-        if time.perf_counter() > end:
-            raise ros.RosTimeoutError(
-                f"{ns} advertises no operating_state and measured_cp within {timeout:g} s: is the dVRK console (or "
-                f"`cosurgeon dvrk serve-sim`) running on ROS_MASTER_URI={uri or ros.master_uri()}?"
-            )
-        if check_alive is not None:
-            check_alive()
-        time.sleep(0.05)
-    op_name = "operating_state" if types.get(op_topic) == "crtk_msgs/operating_state" else "OperatingState"
-    if cp_type != "auto":
-        return cp_type, op_name
-    found = types[cp_topic].rpartition("/")[2]
-    if found not in CP_TYPES:
-        raise ConfigError(
-            f"{cp_topic} is a {types[cp_topic]}, not a PoseStamped (dVRK 2.2+) or a TransformStamped (dVRK 2.0/2.1): "
-            "is this a dVRK arm?"
-        )
-    return found, op_name
-
-
-class ArmLink:
-    """One dVRK arm's life cycle over ROS: its ``operating_state`` (either crtk_msgs name), ``state_command``, and its
-    ``status``, ``warning`` and ``error`` messages (logged to the ``cosurgeon.dvrk`` logger, kept, and classified with
-    :func:`~cosurgeon.robots.lifecycle.fault_of`). :class:`CRTKRobot` uses one for its PSM,
-    :class:`~cosurgeon.operators.mtm.MTMOperator` one for its MTM.
-
-    Args:
-        arm: the arm's namespace (``PSM1``).
-        ros: :mod:`cosurgeon.robots.ros`.
-        op_cls: the operating-state message class to subscribe with.
-        wait: ``wait(cond, timeout, message)``: the owner's wait, which also watches the ROS master.
-    """
-
-    def __init__(self, arm: str, ros: Any, op_cls: Any, wait: Callable[[Callable[[], bool], float, str], None]) -> None:
-        self.arm = arm
-        self._ros = ros
-        self._op_cls = op_cls
-        self._wait = wait
-        self.state = _Latest()
-        self.last_busy_at = -math.inf
-        self.messages: deque[ArmMessage] = deque(maxlen=200)
-        self.faults: deque[tuple[str, ArmMessage]] = deque(maxlen=50)
-        self._pub_state: Any = None
-
-    def handles(self, rospy: Any, std_msgs: Any, crtk_msgs: Any) -> list[Any]:
-        """Create the subscriptions and the ``state_command`` publisher (call it inside
-        :func:`~cosurgeon.robots.ros.register`)."""
-        ns = "/" + self.arm.strip("/")
-        subs = [rospy.Subscriber(f"{ns}/operating_state", self._op_cls, self._on_state, queue_size=10)]
-        for level in ("status", "warning", "error"):
-            subs.append(rospy.Subscriber(f"{ns}/{level}", std_msgs.String, self._on_message, level, queue_size=50))
-        self._pub_state = rospy.Publisher(f"{ns}/state_command", crtk_msgs.StringStamped, queue_size=10, latch=True)
-        self._cmd_cls = crtk_msgs.StringStamped
-        self._rospy = rospy
-        return [*subs, self._pub_state]
-
-    def _on_state(self, msg: Any) -> None:
-        now = time.perf_counter()
-        if msg.is_busy:
-            self.last_busy_at = now
-        self.state.msg = msg
-        self.state.arrived = now
-        self.state.count += 1
-
-    def _on_message(self, msg: Any, level: str) -> None:
-        text = str(msg.data)
-        m = ArmMessage(level, text, time.perf_counter())
-        self.messages.append(m)
-        {"error": _log.error, "warning": _log.warning}.get(level, _log.info)("/%s %s: %s", self.arm, level, text)
-        kind = fault_of(level, text)
-        if kind is not None:
-            self.faults.append((kind, m))
-
-    # ------------------------------------------------------------------------------------------------- reading
-    def status(self) -> ArmStatus:
-        """The latest operating status (``DISABLED``, not homed, idle before any message)."""
-        msg = self.state.msg
-        if msg is None:
-            return ArmStatus("DISABLED", False, False)
-        return ArmStatus(str(msg.state), bool(msg.is_homed), bool(msg.is_busy))
-
-    def last_message(self, since: float = -math.inf) -> str:
-        """The latest error or warning since ``since`` [s, perf_counter], else the latest status; "" if none."""
-        for level in ("error", "warning", "status"):
-            for m in reversed(self.messages):
-                if m.time >= since and m.level == level:
-                    return m.text
-        return ""
-
-    def fault_since(self, since: float) -> tuple[str, ArmMessage] | None:
-        """The first fault message that arrived after ``since`` [s, perf_counter], or None."""
-        for kind, m in self.faults:
-            if m.time > since:
-                return kind, m
-        return None
-
-    # ------------------------------------------------------------------------------------------------ commanding
-    def command(self, command: str) -> float:
-        """Publish a ``state_command``; returns when it was sent [s, perf_counter]."""
-        msg = self._cmd_cls()
-        msg.header.stamp = self._rospy.Time.now()
-        msg.string = command
-        sent = time.perf_counter()
-        self._pub_state.publish(msg)
-        return sent
-
-    def _stuck(self, what: str, limit: float, since: float, hint: str) -> ArmStateError:
-        last = self.last_message(since)
-        said = f"; it said {last!r}" if last else ""
-        return ArmStateError(
-            f"/{self.arm} did not {what} within {limit:g} s: stuck in {self.status().describe()}{said}; {hint}"
-        )
-
-    def enable(self, timeout: float) -> None:
-        """``enable``, then wait until ``ENABLED`` and idle (powered).
-
-        Raises:
-            RobotFaultError: the arm is in ``FAULT`` (clear it on the console: disable, then enable).
-            ArmStateError: not ``ENABLED`` and idle within ``timeout`` [s]; the message names the state it is in.
-        """
-        st = self.status()
-        if st.state == "FAULT":
-            raise RobotFaultError(
-                f"/{self.arm} is in FAULT ({self.last_message() or 'no message'}): clear it on the dVRK console "
-                "(disable, then enable) before a trial"
-            )
-        if st.state == "ENABLED" and not (st.is_busy and not st.is_homed):
-            return
-        sent = self.command("enable")
-        try:
-            self._wait(lambda: self.status().state == "ENABLED" and not self.status().is_busy, timeout, "")
-        except self._ros.RosTimeoutError:
-            raise self._stuck(
-                "become ENABLED",
-                timeout,
-                sent,
-                "power the arm on the dVRK console (check the e-stop and the controllers), then rerun",
-            ) from None
-
-    def home(self, timeout: float) -> None:
-        """``home`` (on an ``ENABLED`` arm), then wait until ``is_homed`` and idle.
-
-        Raises:
-            ArmStateError: not homed and idle within ``timeout`` [s]; the message names the state it is in.
-        """
-        st = self.status()
-        if st.is_homed and not st.is_busy:
-            return
-        sent = self.command("home") if not st.is_homed else time.perf_counter()
-        try:
-            self._wait(lambda: self.status().is_homed and not self.status().is_busy, timeout, "")
-        except self._ros.RosTimeoutError:
-            raise self._stuck(
-                "finish homing", timeout, sent, "home the arm on the dVRK console (Home button), then rerun"
-            ) from None
-        if self.status().state != "ENABLED":
-            raise self._stuck("stay ENABLED after homing", timeout, sent, "check the dVRK console")
-
-    def bring_up(self, enable_timeout: float, home_timeout: float) -> None:
-        """Enable, then home, as the dVRK's own scripts do (``dvrk_arm_test.py``: ``enable(10)``, ``home(10)``)."""
-        self.enable(enable_timeout)
-        self.home(home_timeout)
-
-    def wait_move(self, sent: float, timeout: float, what: str) -> None:
-        """Wait for a ``move_*`` sent at ``sent`` [s, perf_counter] to end: ``is_busy`` seen true after it, then
-        false (crtk_python_client's ``wait_for_busy``).
-
-        Raises:
-            ArmStateError: not done within ``timeout`` [s].
-        """
-        try:
-            self._wait(lambda: self.last_busy_at > sent and not self.status().is_busy, timeout, "")
-        except self._ros.RosTimeoutError:
-            raise self._stuck(f"finish the {what}", timeout, sent, "check the dVRK console") from None
 
 
 class CRTKRobot:
@@ -713,10 +268,10 @@ class CRTKRobot:
         self._m = ros.ros_modules()
         self.rospy = ros.ensure_node("cosurgeon_crtk")
         self._lock = threading.Lock()
-        self._meas = _Latest()
-        self._setp = _Latest()
-        self._jaw = _Latest()
-        self._teleop = _Latest()
+        self._meas = Latest()
+        self._setp = Latest()
+        self._jaw = Latest()
+        self._teleop = Latest()
         self._scene = _Scene()
         self._events: list[dict[str, Any]] = []
         self._scene_seen: tuple[str, int] = ("", -1)
@@ -794,7 +349,7 @@ class CRTKRobot:
 
     # ------------------------------------------------------------------------------------------------ callbacks
     @staticmethod
-    def _on_latest(msg: Any, slot: _Latest) -> None:
+    def _on_latest(msg: Any, slot: Latest) -> None:
         slot.msg = msg
         slot.arrived = time.perf_counter()
         slot.count += 1
@@ -842,7 +397,7 @@ class CRTKRobot:
             raise self._ros.RosTimeoutError("this process's ROS node has shut down; restart the program")
 
     # ------------------------------------------------------------------------------------------------- conversions
-    def _task_pose(self, slot: _Latest, what: str) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    def _task_pose(self, slot: Latest, what: str) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
         msg = slot.msg
         if msg is None:
             raise self._ros.RosTimeoutError(
@@ -852,11 +407,11 @@ class CRTKRobot:
         pos, rot = self.registration.to_task(p, r)
         return pos, rot, msg.header.stamp.to_sec()
 
-    def _pose_of(self, slot: _Latest, what: str) -> Stamped:
+    def _pose_of(self, slot: Latest, what: str) -> Stamped:
         pos, rot, stamp = self._task_pose(slot, what)
         return Stamped(TipPose(pos, yaw_of(rot)), stamp)
 
-    def _age(self, slot: _Latest) -> float:
+    def _age(self, slot: Latest) -> float:
         return time.perf_counter() - slot.arrived
 
     def _cp_msg(self, p_task: ArrayLike, r_task: ArrayLike) -> Any:
@@ -1330,6 +885,41 @@ class CRTKRobot:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def time_to_first_servo(robot: CRTKRobot, from_disabled: bool = True, timeout: float = 30.0) -> dict[str, float]:
+    """How long an arm takes from ``enable`` to the first ``servo_cp`` it accepts, homing included [s].
+
+    ``disable`` first (``from_disabled``), then :meth:`CRTKRobot.bring_up` (enable, home, a fresh ``measured_cp``),
+    then a ``servo_cp`` 0.5 mm from the tool every tick until the arm's ``setpoint_cp`` shows it. The arm ends
+    0.5 mm from where it was, homed and idle.
+
+    Returns:
+        ``{"enable_home": s, "first_servo": s, "total": s}`` (``first_servo``: from homed to the accepted setpoint).
+
+    Raises:
+        ArmStateError: the arm does not come up, or accepts no ``servo_cp`` within ``timeout`` [s].
+    """
+    if from_disabled:
+        robot.disable()
+    t0 = time.perf_counter()
+    robot.bring_up()
+    t_up = time.perf_counter()
+    here = robot.measured_cp().value
+    goal = TipPose(np.asarray(here.position) + np.array([0.0005, 0.0, 0.0]), here.yaw)
+    robot._reset_stream()
+    robot.loop.start()
+    while True:
+        robot.servo_cp(goal)
+        robot.tick()
+        sp = robot._setp
+        fresh = sp.msg is not None and sp.arrived > robot._last_sent_at
+        if fresh and float(np.linalg.norm(robot._pose_of(sp, "setpoint_cp").value.position - goal.position)) < 1e-5:
+            break
+        if time.perf_counter() - t_up > timeout:
+            raise ArmStateError(f"/{robot.arm} accepted no servo_cp within {timeout:g} s of being homed")
+    t_end = time.perf_counter()
+    return {"enable_home": t_up - t0, "first_servo": t_end - t_up, "total": t_end - t0}
 
 
 def _jsonable(obj: Any) -> Any:

@@ -25,23 +25,28 @@ pedals) and ``mtsIntuitiveResearchKitArm.cpp``:
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from cosurgeon.robots.lifecycle import ArmStateMachine, not_ready_warning
+from cosurgeon.robots.lifecycle import ArmStateMachine, ArmStatus, arm_display_name, not_ready_warning
+from cosurgeon.robots.topics import mtm_topics, parse_robot_spec
+from cosurgeon.robots.wire import fill_pose
 
 __all__ = [
     "ConsoleTeleop",
     "HandSample",
     "MTMModel",
     "Pedals",
+    "SimulatedMTM",
     "quaternion_of_yaw",
     "scripted_hand",
+    "stamp_now",
     "yaw_of_quaternion",
 ]
 
@@ -285,3 +290,158 @@ def yaw_of_quaternion(x: float, y: float, z: float, w: float) -> float:
 def quaternion_of_yaw(yaw: float) -> tuple[float, float, float, float]:
     """The quaternion ``(x, y, z, w)`` of a rotation ``yaw`` [rad] about z."""
     return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+
+
+def stamp_now(rospy: Any, last: list[Any]) -> Any:
+    """``rospy.Time.now()``, strictly after the previous stamp (crtk_python_client keeps an operating state only
+    when its stamp is newer than the last one's)."""
+    t = rospy.Time.now()
+    if last and t <= last[0]:
+        t = last[0] + rospy.Duration(0, 1000)
+    if last:
+        last[0] = t
+    else:
+        last.append(t)
+    return t
+
+
+# -------------------------------------------------------------------------------------------------- the fake MTM
+class SimulatedMTM:
+    """An MTM and the foot pedals over ROS (the model is :class:`~cosurgeon.robots.virtual_console.MTMModel`).
+
+    Topics (under ``/<mtm>``, :func:`~cosurgeon.robots.crtk.mtm_topics`): publishes ``operating_state`` (latched, on
+    change), ``measured_cp`` and ``setpoint_cp`` (once homed), ``gripper/measured_js`` (once powered),
+    ``orientation_locked`` and the messages; subscribes ``state_command``, ``use_gravity_compensation``,
+    ``body/servo_cf``, ``body/set_cf_orientation_absolute``, ``hold``, ``free``, ``lock_orientation``,
+    ``unlock_orientation``. The pedals go to ``<pedals>/clutch``, ``camera``, ``coag``.
+
+    Args:
+        mtm: the MTM's namespace (``MTMR`` or ``MTML``).
+        hand: ``hand(t)`` -> :class:`HandSample`, ``t`` [s] since start (default :func:`scripted_hand`).
+        pedals: the foot pedals' namespace (``/footpedals`` on a dVRK).
+        start_state: ``DISABLED``, ``ENABLED`` or ``HOMED``.
+        cp_type, op_type: the ``_cp`` and operating-state class names (the dVRK version's).
+        homing_time: how long homing takes [s].
+    """
+
+    def __init__(
+        self,
+        mtm: str = "MTMR",
+        hand: Callable[[float], HandSample] | None = None,
+        pedals: str = "/footpedals",
+        start_state: str = "HOMED",
+        cp_type: str = "PoseStamped",
+        op_type: str = "OperatingState",
+        homing_time: float = 1.0,
+    ) -> None:
+        from cosurgeon.robots import ros
+
+        m = ros.ros_modules()
+        rospy, gm, sm, stdm, crtk = (m[k] for k in ("rospy", "geometry_msgs", "sensor_msgs", "std_msgs", "crtk_msgs"))
+        self.rospy = rospy
+        self.mtm = parse_robot_spec(f"crtk:{mtm}")
+        self.model = MTMModel(arm_display_name(self.mtm), hand, start_state, homing_time=homing_time)
+        self.topics = t = mtm_topics(self.mtm, pedals)
+        self._cp_cls, self._op_cls, self._str_cls = getattr(gm, cp_type), getattr(crtk, op_type), stdm.String
+        self._joy_cls, self._bool_cls = sm.Joy, stdm.Bool
+        self._grip = sm.JointState(name=["gripper"], position=[0.0])
+        self._lock = threading.Lock()
+        self._msgs: list[tuple[str, str]] = []
+        self._last_status: ArmStatus | None = None
+        self._last_locked: bool | None = None
+        self._stamps: list[Any] = []
+        self.pedals = Pedals()
+        pub = rospy.Publisher
+        self._pub = {
+            "operating_state": pub(t["operating_state"], self._op_cls, queue_size=10, latch=True),
+            "measured_cp": pub(t["measured_cp"], self._cp_cls, queue_size=1, tcp_nodelay=True),
+            "setpoint_cp": pub(t["setpoint_cp"], self._cp_cls, queue_size=1),
+            "gripper/measured_js": pub(t["gripper/measured_js"], sm.JointState, queue_size=1, tcp_nodelay=True),
+            "orientation_locked": pub(t["orientation_locked"], stdm.Bool, queue_size=5, latch=True),
+            **{k: pub(t[k], stdm.String, queue_size=50) for k in ("error", "warning", "status")},
+            # Pedals are events (published on change, as the dVRK does); latched so a late subscriber gets the state.
+            **{k: pub(t[k], sm.Joy, queue_size=5, latch=True) for k in ("clutch", "camera", "coag")},
+        }
+        sub = rospy.Subscriber
+        md = self.model
+        self._subs = [
+            sub(t["state_command"], crtk.StringStamped, lambda msg: self._do(md.state_command, str(msg.string))),
+            sub(t["use_gravity_compensation"], stdm.Bool, lambda msg: self._do(md.use_gravity_compensation, msg.data)),
+            sub(t["body/servo_cf"], gm.WrenchStamped, lambda msg: self._do(md.effort, "body_servo_cf")),
+            sub(t["body/set_cf_orientation_absolute"], stdm.Bool, lambda msg: None),
+            sub(t["free"], stdm.Empty, lambda msg: self._do(md.effort, "free")),
+            sub(t["hold"], stdm.Empty, lambda msg: self._do(md.hold)),
+            sub(t["lock_orientation"], gm.Quaternion, self._on_lock),
+            sub(t["unlock_orientation"], stdm.Empty, lambda msg: self._do(md.lock_orientation, None)),
+            sub(t["pause"], stdm.Bool, self._on_pause, queue_size=5),
+        ]
+        self.paused = False
+
+    def _do(self, fn: Callable[..., Any], *args: Any) -> None:
+        with self._lock:
+            out = fn(*args)
+            if out:
+                self._msgs.extend(out)
+
+    def _on_lock(self, msg: Any) -> None:
+        self._do(self.model.lock_orientation, yaw_of_quaternion(msg.x, msg.y, msg.z, msg.w))
+
+    def _on_pause(self, msg: Any) -> None:
+        self.paused = bool(msg.data)
+
+    def publish(self, stamp: Any, motion: bool = True) -> None:
+        """Run the MTM's life cycle and publish its state, messages and pedals; the motion topics when ``motion``
+        (nothing but the life cycle while paused)."""
+        with self._lock:
+            self._msgs.extend(self.model.step())
+            msgs, self._msgs = self._msgs, []
+            status = self.model.machine.status()
+            locked = self.model.locked_yaw is not None
+        for level, text in msgs:
+            self._pub[level].publish(self._str_cls(data=text))
+        if status != self._last_status:
+            self._last_status = status
+            op = self._op_cls(state=status.state, is_homed=status.is_homed, is_busy=status.is_busy)
+            op.header.stamp = stamp_now(self.rospy, self._stamps)
+            self._pub["operating_state"].publish(op)
+        if locked != self._last_locked:
+            self._last_locked = locked
+            self._pub["orientation_locked"].publish(self._bool_cls(data=locked))
+        if self.paused:
+            return
+        s = self.model.sample()
+        for k, pressed in self.pedals.changes(s):
+            joy = self._joy_cls()
+            joy.header.stamp = stamp
+            joy.buttons = [1 if pressed else 0]
+            self._pub[k].publish(joy)
+        if not motion:
+            return
+        machine = self.model.machine
+        powered = machine.state not in ("DISABLED", "POWERING", "FAULT")
+        if powered:
+            self._grip.header.stamp = stamp
+            self._grip.position = [float(s.gripper)]
+            self._pub["gripper/measured_js"].publish(self._grip)
+        if powered and machine.homed:
+            with self._lock:
+                p, yaw = self.model.pose()
+            x, y, z, w = quaternion_of_yaw(yaw)
+            r = np.array(
+                [
+                    [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                    [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                    [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+                ]
+            )
+            for k in ("measured_cp", "setpoint_cp"):
+                msg = fill_pose(self._cp_cls(), p, r)
+                msg.header.stamp = stamp
+                self._pub[k].publish(msg)
+
+    def close(self) -> None:
+        """Unregister the topics."""
+        for s in self._subs:
+            s.unregister()
+        for p in self._pub.values():
+            p.unregister()
