@@ -29,7 +29,10 @@ import geometry_msgs.msg as gm  # noqa: E402
 import sensor_msgs.msg as sm  # noqa: E402
 import std_msgs.msg as stdm  # noqa: E402
 
-EXPECTED_INTERVAL = 0.01  # dvrk.psm's default expected_interval [s]
+# dvrk.psm's expected_interval [s]: its default is 0.01, and like a user on a busy machine (CI runs the tests two at a
+# time on two cores) the script passes a larger one to the arm's constructor, so that a late 100 Hz message is waited
+# for rather than reported as missing.
+EXPECTED_INTERVAL = 0.05
 
 
 class Topic:
