@@ -5,7 +5,8 @@ same limits hold in simulation and on the wire:
 
 - **finite**: a NaN or inf in the command never reaches the robot; the tool holds its setpoint instead;
 - **speed**: the translation per tick is capped at ``max_step`` [m] (``max_speed * control_dt``), the yaw change at
-  ``max_yaw_step`` [rad];
+  ``max_yaw_step`` [rad]. The cap is on the translation's length; ``per_axis`` caps each component instead, as the
+  environment clips an action (a diagonal command then keeps up to sqrt(3) ``max_step``);
 - **workspace**: the setpoint is clipped to the robot's task-frame box (the reachable volume under the RCM), with
   :func:`cosurgeon.geometry.clamp_to_box`, the one workspace bound (the environment's actions use it too).
 
@@ -36,11 +37,14 @@ class SafetyLimits:
         max_step: largest translation per tick [m].
         max_yaw_step: largest yaw change per tick [rad].
         workspace: (low, high) corners of the task-frame box the setpoint must stay in [m].
+        per_axis: cap each component of the translation at ``max_step`` instead of its length (False, the default:
+            the length). A diagnostic of the environment's clipping (docs/learning.md), not a safety setting.
     """
 
     max_step: float
     max_yaw_step: float
     workspace: Box
+    per_axis: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.max_step) and self.max_step > 0):
@@ -91,8 +95,13 @@ def bound_command(setpoint: TipPose, dx: NDArray[np.floating], dyaw: float, limi
     if not all(math.isfinite(v) for v in (x, y, z, w, px, py, pz, setpoint.yaw)):
         return SafeCommand(TipPose(np.array((px, py, pz)), float(setpoint.yaw)), np.zeros(3), 0.0, ("nonfinite",))
     limited: list[str] = []
-    n = math.sqrt(x * x + y * y + z * z)
-    if n > limits.max_step:
+    if limits.per_axis:
+        cap = limits.max_step
+        cx, cy, cz = min(cap, max(-cap, x)), min(cap, max(-cap, y)), min(cap, max(-cap, z))
+        if (cx, cy, cz) != (x, y, z):
+            x, y, z = cx, cy, cz
+            limited.append("speed")
+    elif (n := math.sqrt(x * x + y * y + z * z)) > limits.max_step:
         f = limits.max_step / n
         x, y, z = x * f, y * f, z * f
         limited.append("speed")

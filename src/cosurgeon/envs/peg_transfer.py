@@ -143,6 +143,8 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obs_version: 1 (the 19-D observation of :data:`OBS_LAYOUT`) or 2 (25-D, :data:`OBS_LAYOUT_V2`: the same
             followed by the obstacle's pose and kind).
         obstacle_poses: ``"fixed"`` or ``"random"`` (:data:`OBSTACLE_POSES`; ``random`` needs the physical obstacle).
+        max_tracking_error: how far the arm's setpoint may lead the measured tip [m]; None (default): two steps'
+            travel, ``2 * max_speed * control_dt`` (10 mm at 10 Hz, 2 mm at 50 Hz).
     """
 
     metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10}  # noqa: RUF012
@@ -167,6 +169,7 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         layout: SceneLayout | None = None,
         obs_version: int = 1,
         obstacle_poses: str = "fixed",
+        max_tracking_error: float | None = None,
     ) -> None:
         _check_choices(target, obstacle, obs_version, obstacle_poses, render_mode, reward_type)
         self.layout = layout or SceneLayout()
@@ -196,7 +199,9 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             obstacle,
             Workspace(),
             collision_force=collision_force,
-            max_tracking_error=2.0 * self.max_speed * self.control_dt,
+            max_tracking_error=2.0 * self.max_speed * self.control_dt
+            if max_tracking_error is None
+            else float(max_tracking_error),
         )
         if not (self.sim.workspace.contains(self.start_low) and self.sim.workspace.contains(self.start_high)):
             raise ConfigError("the random start box must lie inside the workspace")

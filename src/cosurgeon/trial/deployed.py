@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from cosurgeon.control.controller import SharedControlConfig
+from cosurgeon.control.safety import SafetyLimits
 from cosurgeon.envs.policy import Policy
 from cosurgeon.operators.base import IdleOperator
 from cosurgeon.trial.log import TrialResult, success
@@ -38,9 +39,18 @@ def agent_alone_trial(
     seed: int | None,
     config: SharedControlConfig,
     options: dict[str, Any] | None = None,
+    sim_kwargs: dict[str, Any] | None = None,
+    limits: SafetyLimits | None = None,
 ) -> TrialResult:
-    """One SUP trial of ``agent`` with an idle operator, from the start ``seed`` / ``options``."""
-    return run_trial(IdleOperator(), agent, "sup", target, obstacle, seed=seed, options=options, config=config)
+    """One SUP trial of ``agent`` with an idle operator, from the start ``seed`` / ``options``.
+
+    ``sim_kwargs`` and ``limits`` (default None: none, the config's) go to
+    :func:`~cosurgeon.trial.loop.run_trial`: the factors of docs/learning.md ("Why the loop breaks them").
+    """
+    return run_trial(
+        IdleOperator(), agent, "sup", target, obstacle, seed=seed, options=options, config=config,
+        sim_kwargs=sim_kwargs, limits=limits,
+    )  # fmt: skip
 
 
 def evaluate_deployed(

@@ -83,6 +83,7 @@ def run_shared_trial(
     options: dict[str, Any] | None = None,
     realtime: bool = False,
     on_tick: OnTick | None = None,
+    limits: SafetyLimits | None = None,
 ) -> TrialResult:
     """Run one trial: the loop that joins a robot, the controller, an operator, an agent and a path planner.
 
@@ -99,6 +100,8 @@ def run_shared_trial(
             its own clock (CRTK) needs no pacing.
         on_tick: optional ``f(robot, tick_info) -> "stop" | None`` after each tick (viewer, HUD); ``"stop"`` ends the
             trial as ``"aborted"``.
+        limits: the safety bound's limits; None (default): the config's speed and yaw-rate caps per tick and the
+            robot's workspace. Other limits are for diagnostics (docs/learning.md, "Why the loop breaks them").
 
     Returns:
         The trial's result, events and per-tick log.
@@ -108,7 +111,7 @@ def run_shared_trial(
         raise ConfigError(f"mode {mode!r} needs an agent")
     if mode in ("sup", "seg-s") and planner is None:
         raise ConfigError(f"mode {mode!r} blends commands by the distance to the agent's path: it needs a planner")
-    run = _TrialRun(robot, controller, operator, agent, planner, on_tick)
+    run = _TrialRun(robot, controller, operator, agent, planner, on_tick, limits)
     run.start(seed, options)
     dt = controller.config.control_dt
     status: TrialStatus = "timeout"
@@ -149,12 +152,13 @@ class _TrialRun:
         agent: Policy | None,
         planner: PathPlanner | None,
         on_tick: OnTick | None,
+        limits: SafetyLimits | None = None,
     ) -> None:
         self.robot, self.controller, self.operator, self.agent = robot, controller, operator, agent
         self.planner, self.on_tick = planner, on_tick
         self.cfg = controller.config
         self.acting = agent if controller.mode != "fc" else None
-        self.limits = SafetyLimits(self.cfg.step_len, self.cfg.yaw_step, robot.workspace_box)
+        self.limits = limits or SafetyLimits(self.cfg.step_len, self.cfg.yaw_step, robot.workspace_box)
         self.log = TrialLog()
         self.events: list[dict[str, Any]] = []
         self.upkeep: PathUpkeep | None = None
@@ -301,6 +305,8 @@ def run_trial(
     realtime: bool = False,
     on_tick: OnTick | None = None,
     robot: Robot | None = None,
+    sim_kwargs: dict[str, Any] | None = None,
+    limits: SafetyLimits | None = None,
 ) -> TrialResult:
     """Run one trial: on a new simulated PSM (:class:`~cosurgeon.robots.sim.SimRobot`), or on ``robot``.
 
@@ -320,6 +326,9 @@ def run_trial(
         on_tick: optional callback ``f(robot, tick_info)`` after each tick; ``"stop"`` aborts the trial.
         robot: drive this robot (e.g. a CRTK arm) instead of a new simulated one; it is not closed here. Its
             reference paths are then planned in a background thread (:class:`ThreadedPlanner`).
+        sim_kwargs: further ``PegTransferEnv`` arguments for the new simulated robot and for the reference path's
+            clone of it (e.g. ``max_tracking_error``); None (default): none. Not with ``robot``.
+        limits: the safety bound's limits (:func:`run_shared_trial`); None (default): the config's.
 
     Returns:
         The trial's result, metrics and per-tick log.
@@ -329,10 +338,13 @@ def run_trial(
     if mode != "fc" and agent is None:
         raise ConfigError(f"mode {mode!r} needs an agent")
     own = robot is None
+    extra = dict(sim_kwargs or {})
+    if extra and not own:
+        raise ConfigError("sim_kwargs configure the simulated robot run_trial builds; a given robot brings its own")
     if robot is None:
         from cosurgeon.robots.sim import SimRobot
 
-        robot = cast(Robot, SimRobot(target, obstacle, cfg.control_dt, cfg.max_speed))
+        robot = cast(Robot, SimRobot(target, obstacle, cfg.control_dt, cfg.max_speed, **extra))
     planner: PathPlanner | None = None
     if mode in ("sup", "seg-s") and agent is not None:  # (an agent is there: checked above)
         env_kwargs = {
@@ -340,6 +352,7 @@ def run_trial(
             "obstacle": robot.obstacle,
             "control_dt": cfg.control_dt,
             "max_speed": cfg.max_speed,
+            **extra,
         }
         planner = RolloutPlanner(env_kwargs, agent, cfg.deviation)
         if not own:
@@ -356,6 +369,7 @@ def run_trial(
             options=options,
             realtime=realtime,
             on_tick=on_tick,
+            limits=limits,
         )
     finally:
         if planner is not None:
