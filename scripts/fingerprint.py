@@ -14,7 +14,6 @@ provenance stamps. ``--only trials,help`` runs some sections. The whole run take
 from __future__ import annotations
 
 import argparse
-from csv import DictReader
 import hashlib
 import importlib
 import json
@@ -24,6 +23,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from csv import DictReader
 from pathlib import Path
 from typing import Any
 
@@ -31,9 +31,11 @@ import numpy as np
 
 CLI = [sys.executable, "-c", "from cosurgeon.cli.main import main; main()"]
 # Keys of JSON records that are stamps of the run, not its behaviour.
-STAMPS = {"provenance", "versions", "created", "created_at", "started_at", "finished_at", "wall_s", "elapsed_s",
-          "duration_s", "timestamp", "commit", "host", "python", "platform", "seconds", "time_s", "wall_time",
-          "cache", "out", "path", "db", "dir", "created_utc", "log_path", "argv", "figures", "command", "finished_utc", "started_utc"}  # fmt: skip
+STAMPS = {
+    "provenance", "versions", "created", "created_at", "started_at", "finished_at", "wall_s", "elapsed_s",
+    "duration_s", "timestamp", "commit", "host", "python", "platform", "seconds", "time_s", "wall_time", "cache",
+    "out", "path", "db", "dir", "created_utc", "log_path", "argv", "figures", "command", "finished_utc", "started_utc",
+}  # fmt: skip
 
 
 def _digest(obj: Any) -> str:
@@ -109,9 +111,7 @@ TRIALS = [("sup", "far", "physical", 0), ("seg-s", "close", "none", 1), ("seg-a"
 
 
 def section_trials(tmp: Path) -> dict[str, str]:
-    run_trial = _first(
-        "cosurgeon.trial:run_trial", "cosurgeon.trial.loop:run_trial", "cosurgeon.trial.loop:run_trial"
-    )
+    run_trial = _first("cosurgeon.trial:run_trial", "cosurgeon.trial.loop:run_trial", "cosurgeon.trial.loop:run_trial")
     config_cls = _first("cosurgeon.control.controller:SharedControlConfig")
     metrics = _first("cosurgeon.study.metrics:trial_metrics")
     from cosurgeon.agents.registry import shared_control_agent
