@@ -9,16 +9,20 @@ import json
 import shlex
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from cosurgeon.cli.backend_options import backend_from_options, backend_options
 
+if TYPE_CHECKING:
+    from cosurgeon.study.predict import Variant
+
 PROTOCOLS = click.Choice(["dvrk", "simulation"])
 
 
 @click.command("calibrate")
-@click.option("--protocol", type=PROTOCOLS, required=True, help="Whose people: the dVRK study's or the simulation's.")
+@click.option("--protocol", type=PROTOCOLS, default=None, help="Whose people: the dVRK study's or the simulation's.")
 @click.option("--simulations", type=click.IntRange(min=8), default=None, help="Prior draws simulated [default 80].")
 @click.option("--people", type=click.IntRange(min=1), default=None, help="Participants per draw [default 4].")
 @click.option(
@@ -53,10 +57,26 @@ PROTOCOLS = click.Choice(["dvrk", "simulation"])
     help="The simulations' cache (JSON lines) [default: beside --out]; another reading can reuse it.",
 )
 @click.option("--quick", is_flag=True, help="A smoke-test budget (8 short draws): the posterior stays near the prior.")
+@click.option(
+    "--check",
+    "check_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Calibrate nothing: re-simulate some of FILE's stored draws with the installed model and report the drift "
+    "per statistic (exit 1 above --tolerance).",
+)
+@click.option("--draws", type=click.IntRange(min=1), default=2, show_default=True, help="Draws re-simulated (--check).")
+@click.option(
+    "--tolerance",
+    type=click.FloatRange(min=0.0),
+    default=0.01,
+    show_default=True,
+    help="Largest relative drift of a statistic that is not stale (--check).",
+)
 @backend_options("Simulations run at the same time (results do not depend on it)")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 def calibrate_cmd(
-    protocol: str,
+    protocol: str | None,
     simulations: int | None,
     people: int | None,
     attempts: int | None,
@@ -66,6 +86,9 @@ def calibrate_cmd(
     reading: str,
     cache: Path | None,
     quick: bool,
+    check_file: Path | None,
+    draws: int,
+    tolerance: float,
     backend: str,
     address: str | None,
     workers: int | None,
@@ -74,9 +97,16 @@ def calibrate_cmd(
     """Fit the simulated surgeon's pause, movement, perception and clutch factors to the paper's FC data only.
 
     Neural posterior estimation (sbi) over FC-only simulations; each simulation is cached beside --out as it lands,
-    so the same command resumes. The shipped calibrations came from this command (see docs/study.md).
+    so the same command resumes. The shipped calibrations came from this command (see docs/study.md). A new file
+    records the commit and the model's fingerprint; --check FILE tells whether a file is stale.
     """
     import dataclasses
+
+    if check_file is not None:
+        _check(check_file, draws, tolerance, cache, backend, workers, address, as_json)
+        return
+    if protocol is None:
+        raise click.UsageError("give --protocol (dvrk or simulation), or --check FILE")
 
     from rich.progress import Progress
 
@@ -111,6 +141,36 @@ def calibrate_cmd(
         vals = [c["stats"][name] for c in cal.check if c["stats"].get(name) is not None]
         sim = f"{sum(vals) / len(vals):.3g}" if vals else "n/a"
         click.echo(f"    {name:17s} {sim:>8s} | {cal.target['values'][i]:.3g}")
+
+
+def _check(path: Path, draws: int, tolerance: float, cache: Path | None, backend: str, workers: int | None,
+           address: str | None, as_json: bool) -> None:  # fmt: skip
+    """``cosurgeon calibrate --check``: print the drift of each statistic; exit 1 when stale."""
+    from cosurgeon.study.calibration.check import check_calibration
+
+    if backend == "local" and (workers or 1) == 1:
+        res = check_calibration(path, draws, tolerance, cache)
+    else:
+        with backend_from_options(backend, workers, address) as be:
+            res = check_calibration(path, draws, tolerance, cache, be)
+    if as_json:
+        click.echo(json.dumps(res))
+    else:
+        rec = res["recorded"]
+        click.echo(f"{path}: {len(res['draws'])} of its {res['stored_draws']} stored draws ({res['source']}, "
+                   f"{res['people']} people each) re-simulated with the installed model; made at commit "
+                   f"{rec['commit']}, model {str(rec['model'])[:16]}")  # fmt: skip
+        for name, d in res["drift"].items():
+            pairs = ", ".join(f"{_fmt(r['stored'][name])} -> {_fmt(r['new'][name])}" for r in res["draws"])
+            click.echo(f"  {name:17s} drift {d:8.2%}   ({pairs})")
+        verdict = "STALE" if res["stale"] else "current"
+        click.echo(f"  {verdict}: largest drift {res['max_drift']:.2%}, tolerance {tolerance:.2%}")
+    if res["stale"]:
+        raise click.exceptions.Exit(1)
+
+
+def _fmt(v: float | None) -> str:
+    return "n/a" if v is None else f"{v:.4g}"
 
 
 def _counts(text: str) -> list[int]:
@@ -226,6 +286,20 @@ def study_power_cmd(
     click.echo(f"  -> {out / 'power.json'}, {fig}")
 
 
+def chosen_variants(variants: str | None) -> list[Variant]:
+    """The variants named in a comma-separated ``--variants`` (with ``calibrated`` first), or all of them."""
+    from cosurgeon.study.predict import VARIANTS
+
+    if not variants:
+        return list(VARIANTS)
+    names = [v.strip() for v in variants.split(",") if v.strip()]
+    known = {v.name: v for v in VARIANTS}
+    bad = [n for n in names if n not in known]
+    if bad:
+        raise click.BadParameter(f"unknown variant(s) {bad}; use some of {', '.join(known)}", param_hint="--variants")
+    return [known[n] for n in dict.fromkeys(["calibrated", *names])]
+
+
 @click.command("predict")
 @click.option("--protocol", type=PROTOCOLS, default="dvrk", show_default=True, help="The study design.")
 @click.option("--participants", type=click.IntRange(min=1), default=4, show_default=True, help="Per variant.")
@@ -260,18 +334,9 @@ def study_predict_cmd(
     Each variant (a posterior draw, no pedal in SUP, other D_min/D_max, a slower or faster agent) is a resumable
     study database under --out; the paper's values are printed beside the predictions, never used to make them.
     """
-    from cosurgeon.study.predict import VARIANTS, predict, predicted_cells
+    from cosurgeon.study.predict import predict, predicted_cells
 
-    chosen = list(VARIANTS)
-    if variants:
-        names = [v.strip() for v in variants.split(",") if v.strip()]
-        known = {v.name: v for v in VARIANTS}
-        bad = [n for n in names if n not in known]
-        if bad:
-            raise click.BadParameter(
-                f"unknown variant(s) {bad}; use some of {', '.join(known)}", param_hint="--variants"
-            )
-        chosen = [known[n] for n in dict.fromkeys(["calibrated", *names])]
+    chosen = chosen_variants(variants)
     with backend_from_options(backend, workers, address) as be:
         result = predict(out, protocol, participants, seed, calibration, agent, chosen, be, progress=not as_json)
     path = out / f"predictions-{protocol}.json"

@@ -21,6 +21,7 @@ from cosurgeon.cli.common import OBSTACLES, TARGETS, emit_json
 from cosurgeon.cli.demos import demos, expert
 from cosurgeon.cli.dvrk import dvrk
 from cosurgeon.cli.learn import compare, evaluate, sweep, train
+from cosurgeon.cli.registration import study_compare_cmd, study_preregister_cmd
 from cosurgeon.cli.study import study
 from cosurgeon.cli.trial import teleop, trial_cmd
 from cosurgeon.errors import CosurgeonError
@@ -199,6 +200,8 @@ app.add_command(dvrk)
 app.add_command(calibrate_cmd)
 study.add_command(study_power_cmd)
 study.add_command(study_predict_cmd)
+study.add_command(study_preregister_cmd)
+study.add_command(study_compare_cmd)
 
 
 def main(argv: list[str] | None = None) -> int:

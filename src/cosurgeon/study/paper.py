@@ -16,6 +16,7 @@ rates in percent [%]; the paper gives human input no unit (only ratios to FC com
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 __all__ = [
@@ -29,7 +30,10 @@ __all__ = [
     "SIMULATION_COMPLETION_TIME_S",
     "SIMULATION_PARTICIPANTS",
     "SIMULATION_SUCCESS_RATE_PERCENT",
+    "VERDICTS",
+    "Verdict",
     "paper_study",
+    "paper_verdicts",
 ]
 
 # ------------------------------------------------------------------------------------ generalisation test (IV-A)
@@ -91,6 +95,67 @@ _SIMULATION_NOTE = (
     "completion time: SUP faster than FC (p = 0.055), similar to SEG-S (p = 0.118); the paper gives "
     "SEG-S 289.2 +/- 93.6 s and FC 305.9 +/- 92.7 s (printed as (sigma, mu), read here as mean +/- SD)"
 )
+
+
+# ------------------------------------------------------------------------------------- the paper's verdicts
+@dataclass(frozen=True)
+class Verdict:
+    """One pairwise comparison as the paper reports it.
+
+    Attributes:
+        protocol: ``"dvrk"`` or ``"simulation"``.
+        measure: ``"completion_time"``, ``"human_input"`` or ``"success"``.
+        a, b: the modes compared.
+        verdict: ``"less"`` (a's measure is lower than b's), ``"greater"`` or ``"similar"``, as the paper words it.
+        p: the p-value as the paper prints it (``""`` where it prints none).
+        quote: the paper's sentence.
+    """
+
+    protocol: str
+    measure: str
+    a: str
+    b: str
+    verdict: str
+    p: str
+    quote: str
+
+
+_DVRK_TIME = "Section IV-B"
+#: The paper's pairwise verdicts, quoted as it gives them. The paper tests completion time with one-way ANOVA and
+#: Fisher's LSD, and the dVRK study's human input with Friedman and post-hoc tests (it was not normal). Where the
+#: paper calls a difference with p above 0.05 a difference (SUP vs FC in the simulation study, p = 0.055), the verdict
+#: is its word, not a recomputed one.
+VERDICTS: tuple[Verdict, ...] = (
+    Verdict("dvrk", "completion_time", "sup", "seg-a", "less", "p < 0.001",
+            f'{_DVRK_TIME}: "SUP demonstrates to be faster compared to SEG-A (p < 0.001) and FC (p = 0.001)"'),
+    Verdict("dvrk", "completion_time", "sup", "fc", "less", "p = 0.001",
+            f'{_DVRK_TIME}: "SUP demonstrates to be faster compared to SEG-A (p < 0.001) and FC (p = 0.001)"'),
+    Verdict("dvrk", "completion_time", "seg-a", "fc", "similar", "p = 0.075",
+            f'{_DVRK_TIME}: "SEG-A and FC showed similar time performance (p = 0.075)"'),
+    Verdict("dvrk", "human_input", "sup", "fc", "less", "p < 0.001",
+            f'{_DVRK_TIME}: "SUP [...] requires the least operator\'s input (0.047, 0.029) compared to FC (p < 0.001) '
+            'and SEG-A (p = 0.005)"'),
+    Verdict("dvrk", "human_input", "sup", "seg-a", "less", "p = 0.005",
+            f'{_DVRK_TIME}: "SUP [...] requires the least operator\'s input (0.047, 0.029) compared to FC (p < 0.001) '
+            'and SEG-A (p = 0.005)"'),
+    Verdict("simulation", "completion_time", "sup", "fc", "less", "p = 0.055",
+            'Section II-D: "We found that SUP is faster than FC (p = 0.055) and similar to SEG-S (p = 0.118)"'),
+    Verdict("simulation", "completion_time", "sup", "seg-s", "similar", "p = 0.118",
+            'Section II-D: "We found that SUP is faster than FC (p = 0.055) and similar to SEG-S (p = 0.118)"'),
+    Verdict("simulation", "completion_time", "seg-s", "fc", "similar", "",
+            'Section II-D: "SEG-S and FC resulted in a similar average and standard deviation"'),
+    Verdict("simulation", "success", "sup", "fc", "similar", "",
+            'Section II-D: "All three controllers exhibited similar success rates"'),
+    Verdict("simulation", "success", "seg-s", "fc", "similar", "",
+            'Section II-D: "All three controllers exhibited similar success rates"'),
+    Verdict("simulation", "success", "sup", "seg-s", "similar", "",
+            'Section II-D: "All three controllers exhibited similar success rates"'),
+)  # fmt: skip
+
+
+def paper_verdicts(protocol: str) -> tuple[Verdict, ...]:
+    """The paper's verdicts (:data:`VERDICTS`) of one protocol's study."""
+    return tuple(v for v in VERDICTS if v.protocol == protocol)
 
 
 def _pairs(table: dict[str, tuple[float, float]]) -> dict[str, list[float]]:

@@ -185,6 +185,7 @@ def calibrate(
     """
     from cosurgeon.backend import make_backend
     from cosurgeon.provenance import package_versions
+    from cosurgeon.study.fingerprint import git_commit, model_fingerprint
 
     _require_sbi()
     started = time.time()
@@ -218,6 +219,8 @@ def calibrate(
         command=command,
         provenance={
             "versions": package_versions(),
+            "commit": git_commit(),
+            "model_fingerprint": model_fingerprint(config.protocol),
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "wall_s": round(time.time() - started, 1),
         },
