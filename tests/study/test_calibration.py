@@ -147,6 +147,11 @@ def test_the_inference_recovers_a_known_answer(monkeypatch: pytest.MonkeyPatch, 
     assert float(np.std(comb)) < 0.5 * (math.log(4.0 / 0.5) + 0.5 * math.log(20.0 / 0.5)) / math.sqrt(12)
     assert len(cache.read_text().splitlines()) == 200
     assert len(result.check) == 2 and result.simulations["used"] == 200
+    # A new calibration records what made it: the commit and the model's fingerprint (issue 20).
+    from cosurgeon.study.fingerprint import model_fingerprint
+
+    assert result.provenance["commit"] and result.provenance["commit"] != ""
+    assert result.provenance["model_fingerprint"]["components"] == model_fingerprint("dvrk")["components"]
 
 
 def test_a_rerun_resumes_from_the_cache(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
