@@ -1,5 +1,5 @@
 """``cosurgeon dvrk``: the dVRK over ROS 1 (CRTK). ``serve-sim`` runs the virtual dVRK; ``start`` brings an arm up
-(enable, home) and times it; ``bench`` measures the loop.
+(enable, home) and times it; ``register`` registers it to the peg board; ``bench`` measures the loop.
 
 Thin, like the rest of the CLI: parse, call :mod:`cosurgeon.robots.virtual_dvrk` / :mod:`cosurgeon.bench.ros`, print.
 See ``docs/dvrk.md``.
@@ -11,6 +11,7 @@ import json
 import signal
 import sys
 import threading
+from pathlib import Path
 from typing import Any
 
 import click
@@ -68,6 +69,19 @@ def dvrk() -> None:
     show_default=True,
     help="The client's control period [s]; sets the simulator's tracking lead as SimRobot does.",
 )
+@click.option(
+    "--base-frame",
+    default=None,
+    help="The arm's base frame, 'TX,TY,TZ,RX,RY,RZ': measured_cp = T @ local/measured_cp (local: the RCM frame), T "
+    "from a translation [m] and xyz Euler angles [deg], as a real PSM's is offset and rotated (default: the RCM "
+    "frame). `cosurgeon dvrk register` finds it.",
+)
+@click.option(
+    "--unmarked",
+    is_flag=True,
+    help="Publish no /<arm>/cosurgeon/virtual mark: clients take the arm for a real one and need --registration "
+    "(rehearse the registration as on the lab's dVRK).",
+)
 @click.option("--duration", type=click.FloatRange(min=0.0, min_open=True), default=None, help="Stop after [s].")
 def serve_sim(
     arm: str,
@@ -85,6 +99,8 @@ def serve_sim(
     console_teleop: bool,
     homing_time: float,
     control_dt: float,
+    base_frame: str | None,
+    unmarked: bool,
     duration: float | None,
 ) -> None:
     """Serve the MuJoCo PSM on the dVRK CRTK topics (/PSM1/measured_cp, servo_cp, ...) until Ctrl-C."""
@@ -107,6 +123,8 @@ def serve_sim(
         console=console,
         console_teleop=console_teleop,
         arm_config=VirtualArmConfig(homing_time=homing_time),
+        base_frame=None if base_frame is None else _base_frame(base_frame),
+        marked=not unmarked,
     )
     stop = threading.Event()
 
@@ -119,6 +137,7 @@ def serve_sim(
     def _ready(s: VirtualDVRK) -> None:
         extra = f" and /{mtm_arm.strip('/')} + {pedals}" if mtm else ""
         teleop = f", console teleop {'on' if s.teleop.enabled else 'off'} at {s.console}" if mtm else ""
+        teleop += "" if s.marked else ", unmarked: clients take it for a real arm"
         click.echo(
             f"virtual dVRK {dvrk_version}: /{s.arm}{extra} at {rate:g} Hz on ROS_MASTER_URI={ros.master_uri()} "
             f"({state}; _cp {s.cp_type}{teleop}; Ctrl-C to stop)"
@@ -133,6 +152,25 @@ def serve_sim(
         f"servo_cp: {d['servo_received']:.0f} received, {d['ignored_not_ready']:.0f} refused (not ready), "
         f"{d['teleop_writes']:.0f} written by the console's teleoperation"
     )
+
+
+def _base_frame(text: str) -> Any:
+    """``"TX,TY,TZ,RX,RY,RZ"`` (m, deg) -> a rigid transform (4, 4)."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from cosurgeon.errors import ConfigError
+
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) != 6 or not all(np.isfinite(v)):
+        raise ConfigError(f"--base-frame must be 6 numbers 'TX,TY,TZ,RX,RY,RZ' (m, deg), got {text!r}")
+    t = np.eye(4)
+    t[:3, :3] = Rotation.from_euler("xyz", v[3:], degrees=True).as_matrix()
+    t[:3, 3] = v[:3]
+    return t
 
 
 @dvrk.command("bench")
@@ -166,7 +204,7 @@ def bench_cmd(arm: str, rates: str, seconds: float, as_json: bool) -> None:
 def _bring_up(arm: str) -> None:
     from cosurgeon.robots.crtk import CRTKRobot, parse_robot_spec
 
-    with CRTKRobot(parse_robot_spec(f"crtk:{arm}")) as robot:
+    with CRTKRobot(parse_robot_spec(f"crtk:{arm}"), task_frame=False) as robot:
         robot.bring_up()
 
 
@@ -184,7 +222,7 @@ def start_cmd(arm: str, from_disabled: bool, as_json: bool) -> None:
     from cosurgeon.robots.crtk import CRTKRobot, parse_robot_spec, time_to_first_servo
 
     name = parse_robot_spec(f"crtk:{arm}")
-    with CRTKRobot(name) as robot:
+    with CRTKRobot(name, task_frame=False) as robot:
         t = time_to_first_servo(robot, from_disabled=from_disabled)
         status = robot.status()
     result = {"arm": name, "cp_type": robot.cp_type, "status": status.describe(), **{f"{k}_s": v for k, v in t.items()}}
@@ -195,3 +233,93 @@ def start_cmd(arm: str, from_disabled: bool, as_json: bool) -> None:
         f"/{name} is {status.describe()}: enable + home {t['enable_home']:.2f} s, first accepted servo_cp "
         f"{t['first_servo'] * 1e3:.0f} ms after, {t['total']:.2f} s from enable"
     )
+
+
+@dvrk.command("register")
+@click.option("--robot", "robot_spec", required=True, help="The arm, crtk:<ARM> (e.g. crtk:PSM1).")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="The registration file to write (versioned JSON; pass it as --registration).",
+)
+@click.option(
+    "--points",
+    "n_points",
+    type=click.IntRange(4, 12),
+    default=6,
+    show_default=True,
+    help="How many peg tops to touch (4..12), in the order the command names them.",
+)
+@click.option(
+    "--max-residual",
+    type=click.FloatRange(min=0.0, min_open=True),
+    default=2.0,
+    show_default=True,
+    help="Refuse the fit if a touch lies further than this from its peg after the fit [mm].",
+)
+@click.option(
+    "--pedals",
+    default=None,
+    help="The foot pedals' namespace whose clutch and COAG confirm a touch (default: beside the arm, /footpedals).",
+)
+@click.option(
+    "--script",
+    "script_path",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    help="Touch without a person: a JSON list of base-frame positions [m], one per point; the arm is moved to each "
+    "with move_cp (for tests and dry runs against serve-sim).",
+)
+def register_cmd(
+    robot_spec: str, out: Path, n_points: int, max_residual: float, pedals: str | None, script_path: Path | None
+) -> None:
+    """Register the arm to the peg board: touch N peg tops with the tool tip, fit the rigid transform, write the file.
+
+    The tip is read from measured_cp (the arm's base frame); each touch is confirmed with Enter or the clutch/COAG
+    pedal. The fit's RMS and largest residual are shown; over --max-residual nothing is written.
+    """
+    from cosurgeon.errors import ConfigError
+    from cosurgeon.robots.crtk import CRTKRobot, Registration, parse_robot_spec
+    from cosurgeon.robots.registration import (
+        board_points,
+        check_fit,
+        fit_registration,
+        make_registration_file,
+        save_registration,
+    )
+    from cosurgeon.robots.topics import default_pedals
+    from cosurgeon.robots.touch import Confirmation, touch_points
+
+    arm = parse_robot_spec(robot_spec)
+    script = None
+    if script_path is not None:
+        try:
+            script = json.loads(script_path.read_text())
+        except ValueError as exc:
+            raise ConfigError(f"--script {script_path} is not JSON ({exc})") from None
+    points = board_points(n=n_points)
+    identity = Registration(translation=(0.0, 0.0, 0.0))  # read and move in the arm's base frame
+    confirm = None
+    with CRTKRobot(arm, registration=identity) as robot:
+        if not robot.status().ready:
+            click.echo(f"/{arm} is {robot.status().describe()}: enabling and homing it")
+            robot.bring_up()
+        if script is None:
+            ns = pedals or default_pedals(arm)
+            confirm = Confirmation([f"{ns}/clutch", f"{ns}/coag"], keys=True)
+        try:
+            base = touch_points(robot, points, click.echo, confirm, script)
+        finally:
+            if confirm is not None:
+                confirm.close()
+    names = [n for n, _ in points]
+    task = [p for _, p in points]
+    fit = fit_registration(task, base)
+    click.echo(
+        f"fit over {len(names)} points: RMS {fit.rms * 1e3:.2f} mm, max {fit.max * 1e3:.2f} mm "
+        f"({names[fit.worst]}); " + ", ".join(f"{n} {e * 1e3:.2f}" for n, e in zip(names, fit.residuals, strict=True))
+    )
+    check_fit(fit, max_residual * 1e-3, names)
+    save_registration(out, make_registration_file(arm, names, task, base, fit, max_residual * 1e-3))
+    click.echo(f"registration of /{arm} written to {out}: pass --registration {out}")

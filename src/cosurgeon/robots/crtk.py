@@ -96,6 +96,8 @@ __all__ = [
     "yaw_of",
 ]
 
+#: How long a move's end waits for the measured tip to settle within ``arrive_tolerance`` [s].
+_SETTLE_S = 1.0
 #: Version of the ``/<arm>/cosurgeon/scene`` JSON schema.
 SCENE_VERSION = 1
 #: The operating-state message class the clients subscribe with when the arm's type is not known: crtk_msgs 1.3's
@@ -208,13 +210,23 @@ class CRTKRobot:
         target: ``"close"`` or ``"far"``: the goal peg (sent to the scene source on reset).
         obstacle: ``"none"``, ``"visual"`` or ``"physical"`` (sent to the scene source on reset).
         control_dt: control period [s]; :meth:`tick` waits for the next multiple of it on the wall clock.
-        registration: base-to-task transform; default :meth:`Registration.virtual` (the virtual dVRK).
+        registration: base-to-task transform (:func:`cosurgeon.robots.registration.load_registration` reads the file
+            of ``cosurgeon dvrk register``). None: the virtual dVRK's own (from its ``cosurgeon/virtual`` mark, else
+            :meth:`Registration.virtual`); a real arm (:attr:`virtual` None) then refuses to start, unless
+            ``task_frame`` is False.
         config: timeouts, jaw angles, stream limits and watchdog limits.
         layout: the board geometry for the goal peg when the scene source does not send ``goal_pos``.
         max_speed: the fastest translation streamed [m/s] (the controller's speed scale; the step bound is
             ``max_speed * control_dt``).
+        task_frame: whether this client needs the task frame (a trial, a benchmark in it); False for what only
+            brings the arm up or times it (``dvrk start``), which a real arm allows without a registration.
+
+    Attributes:
+        virtual: the virtual dVRK's mark (``/<arm>/cosurgeon/virtual``, published by the node that publishes the
+            arm's ``operating_state``), or None: a real arm.
 
     Raises:
+        RegistrationRequiredError: a real arm, no ``registration`` and ``task_frame``.
         RosMissingError: ROS 1 is not installed.
         RosMasterError: no ROS master answers.
         RosTimeoutError: the arm advertises or publishes nothing within ``config.connect_timeout``.
@@ -230,6 +242,7 @@ class CRTKRobot:
         config: CRTKConfig | None = None,
         layout: SceneLayout | None = None,
         max_speed: float = 0.05,
+        task_frame: bool = True,
     ) -> None:
         from cosurgeon.robots import ros
 
@@ -244,7 +257,8 @@ class CRTKRobot:
         self.arm = parse_robot_spec(f"crtk:{arm}")
         self.target, self.obstacle = target, obstacle
         self.control_dt = float(control_dt)
-        self.registration = registration or Registration.virtual(layout)
+        self.registration = registration or Registration.virtual(layout)  # until the arm says whether it is virtual
+        self.virtual: dict[str, Any] | None = None
         self.config = cfg = config or CRTKConfig()
         self.workspace_box = cfg.workspace_box
         self.max_yaw_rate = float(cfg.max_yaw_rate)
@@ -272,6 +286,7 @@ class CRTKRobot:
         self._setp = Latest()
         self._jaw = Latest()
         self._teleop = Latest()
+        self._mark = Latest()
         self._scene = _Scene()
         self._events: list[dict[str, Any]] = []
         self._scene_seen: tuple[str, int] = ("", -1)
@@ -307,6 +322,7 @@ class CRTKRobot:
                     rospy.Subscriber(t["jaw/measured_js"], sm.JointState, self._on_latest, self._jaw, queue_size=1),
                     rospy.Subscriber(ct["teleop/enabled"], stdm.Bool, self._on_latest, self._teleop, queue_size=5),
                     rospy.Subscriber(t["scene"], stdm.String, self._on_scene, queue_size=100),
+                    rospy.Subscriber(t["virtual"], stdm.String, self._on_latest, self._mark, queue_size=1),
                 ]
                 self._pub_servo = rospy.Publisher(t["servo_cp"], cp, queue_size=1, tcp_nodelay=True)
                 self._pub_move = rospy.Publisher(t["move_cp"], cp, queue_size=1)
@@ -331,11 +347,38 @@ class CRTKRobot:
                 f"no operating_state from /{self.arm} within {cfg.connect_timeout:g} s: is the dVRK console (or "
                 f"`cosurgeon dvrk serve-sim --arm {self.arm}`) running on ROS_MASTER_URI={self._master_uri}?",
             )
+            self.virtual = self._find_mark(cfg.connect_timeout)
+            if registration is None:
+                if self.virtual is not None:
+                    self.registration = _mark_registration(self.virtual) or self.registration
+                elif task_frame:
+                    from cosurgeon.robots.registration import RegistrationRequiredError
+
+                    raise RegistrationRequiredError(
+                        f"/{self.arm} is a real dVRK arm (not cosurgeon's virtual dVRK): it needs the peg board's "
+                        f"registration; run `cosurgeon dvrk register --robot crtk:{self.arm} --out board.json` and "
+                        "pass --registration board.json"
+                    )
         except BaseException:
             self.close()
             raise
 
     # ------------------------------------------------------------------------------------------------ connecting
+    def _find_mark(self, timeout: float) -> dict[str, Any] | None:
+        """The virtual dVRK's mark, if the node that publishes this arm's ``operating_state`` also publishes
+        ``/<arm>/cosurgeon/virtual``; None (a real arm) otherwise."""
+        pubs = self._ros.topic_publishers(self._master_uri, 0.5)
+        marked = set(pubs.get(self.topics["virtual"], ())) & set(pubs.get(self.topics["operating_state"], ()))
+        if not marked:
+            return None
+        with contextlib.suppress(self._ros.RosTimeoutError):
+            self._wait(lambda: self._mark.msg is not None, timeout, "")
+        try:
+            data = json.loads(self._mark.msg.data) if self._mark.msg is not None else {}
+        except (TypeError, ValueError):
+            data = {}
+        return data if isinstance(data, dict) and data.get("virtual") else {"virtual": "unknown"}
+
     def _discover_types(self, timeout: float) -> tuple[str, str]:
         return arm_message_types(self._ros, self.arm, timeout, self.config.cp_type, self._master_uri, self._check_alive)
 
@@ -441,6 +484,11 @@ class CRTKRobot:
     def measured_cp(self) -> Stamped:
         """The latest measured tool-tip pose in the task frame, stamped with the arm's header time [s]."""
         return self._pose_of(self._meas, "measured_cp")
+
+    def measured_cp_rotation(self) -> NDArray[np.float64]:
+        """The latest measured tool rotation (3, 3) in the task frame (the whole rotation, not only its yaw)."""
+        _, rot, _ = self._task_pose(self._meas, "measured_cp")
+        return rot
 
     def _setpoint_full(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The current setpoint in the task frame: position (3,) and full rotation (3, 3) (see :meth:`setpoint_cp`)."""
@@ -726,18 +774,30 @@ class CRTKRobot:
         p = np.asarray(pose.position, dtype=np.float64)
         if p.shape != (3,) or not (np.all(np.isfinite(p)) and math.isfinite(float(pose.yaw))):
             raise InvalidActionError(f"move_cp pose must be 3 finite numbers [m] and a finite yaw, got {pose!r}")
+        self._move(p, tip_down_rotation(float(pose.yaw)), timeout)
+
+    def _move(self, p: NDArray[np.float64], rot: NDArray[np.float64], timeout: float | None) -> None:
         st = self.link.status()
         if not st.ready:
             raise RobotFaultError(f"/{self.arm} is {st.describe()}: enable and home it before a move_cp")
         limit = self.config.move_timeout if timeout is None else timeout
-        msg = self._cp_msg(p, tip_down_rotation(float(pose.yaw)))
+        # ROS 1 drops what is published before the arm's subscription connects (a move right after connecting).
+        with contextlib.suppress(self._ros.RosTimeoutError):
+            self._wait(lambda: self._pub_move.get_num_connections() > 0, min(limit, 2.0), "")
+        msg = self._cp_msg(p, rot)
         sent = time.perf_counter()
         self._pub_move.publish(msg)
         self.link.wait_move(sent, limit, "move_cp")
         t_done = time.perf_counter()
         self._wait(lambda: self._meas.arrived > t_done, self.config.connect_timeout, f"no measured_cp from /{self.arm}")
-        here = self.measured_cp().value
-        off = float(np.linalg.norm(here.position - p))
+
+        # The trajectory's setpoint has ended; the measured tip lags it under the joint servos: let it settle.
+        def off_now() -> float:
+            return float(np.linalg.norm(self.measured_cp().value.position - p))
+
+        with contextlib.suppress(self._ros.RosTimeoutError):
+            self._wait(lambda: off_now() <= self.config.arrive_tolerance, _SETTLE_S, "")
+        off = off_now()
         if off > self.config.arrive_tolerance:
             last = self.link.last_message(sent)
             said = f"; it said {last!r}" if last else ""
@@ -747,6 +807,20 @@ class CRTKRobot:
                 "workspace"
             )
         self._last_sent, self._last_sent_rot = None, None  # the arm's own setpoint is the base from here
+
+    def move_tip(self, position: ArrayLike, timeout: float | None = None) -> None:
+        """Move the tool tip to the task-frame ``position`` [m] with ``move_cp``, keeping the tool's measured
+        orientation, and wait until it arrives (as :meth:`move_cp`). For touching points (the registration), where
+        the tool keeps whatever orientation the experimenter gave it.
+
+        Raises:
+            InvalidActionError, RobotFaultError, ArmStateError: as :meth:`move_cp`.
+        """
+        p = np.asarray(position, dtype=np.float64)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise InvalidActionError(f"move_tip position must be 3 finite numbers [m], got {position!r}")
+        _, rot, _ = self._task_pose(self._meas, "measured_cp")
+        self._move(p, rot, timeout)
 
     def _console_teleop_off(self) -> None:
         """Make sure the console's own teleoperation does not drive the arm (``config.console_teleop``)."""
@@ -840,18 +914,12 @@ class CRTKRobot:
                 )
         t_up = time.perf_counter()
         self._wait(lambda: self._meas.arrived > t_scene, min(limit, 2.0), hint)  # measured_cp from after the reset
+        self.check_in_workspace("before the move to the start")
         start = self._start_pose(options) if self.config.move_to_start else None
         if start is not None:
             self.move_cp(start)
         t_moved = time.perf_counter()
-        here = self.measured_cp().value.position
-        lo, hi = self.workspace_box
-        tol = self.config.arrive_tolerance
-        if not all(lo[i] - tol <= here[i] <= hi[i] + tol for i in range(3)):
-            raise ArmStateError(
-                f"/{self.arm}'s tool is at {np.round(here, 4).tolist()} m in the task frame, outside the workspace "
-                f"{[list(lo), list(hi)]}: check the registration, or move the tool into the workspace"
-            )
+        self.check_in_workspace("at the start")
         with self._lock:
             self._events = []
         self._reset_stream()
@@ -866,6 +934,23 @@ class CRTKRobot:
             block_location=str(sc.get("block_location", "")),
             stage=str(sc.get("stage", "approach")),
             extra={"operating_state": self.operating_state(), "reset_id": rid, "timings": dict(self.timings)},
+        )
+
+    def check_in_workspace(self, when: str = "") -> None:
+        """Refuse to move or stream while the tool (task frame, through the registration) is outside the workspace:
+        hold the arm and raise one line."""
+        here = self.measured_cp().value.position
+        lo, hi = self.workspace_box
+        tol = self.config.arrive_tolerance
+        if all(lo[i] - tol <= here[i] <= hi[i] + tol for i in range(3)):
+            return
+        with contextlib.suppress(Exception):
+            self._pub_hold.publish(self._empty_cls())
+        at = f"{np.round(here, 4).tolist()} m in the task frame" + (f" {when}" if when else "")
+        raise ArmStateError(
+            f"/{self.arm}'s tool is at {at}, outside the workspace "
+            f"{[list(lo), list(hi)]}: the arm holds; check the registration (--registration), or move the tool into "
+            "the workspace"
         )
 
     def snapshot(self) -> Any:
@@ -920,6 +1005,20 @@ def time_to_first_servo(robot: CRTKRobot, from_disabled: bool = True, timeout: f
             raise ArmStateError(f"/{robot.arm} accepted no servo_cp within {timeout:g} s of being homed")
     t_end = time.perf_counter()
     return {"enable_home": t_up - t0, "first_servo": t_end - t_up, "total": t_end - t0}
+
+
+def _mark_registration(mark: dict[str, Any]) -> Registration | None:
+    """The base-to-task transform a virtual dVRK's mark carries, or None."""
+    reg = mark.get("registration")
+    if not isinstance(reg, dict):
+        return None
+    try:
+        return Registration(
+            rotation=tuple(tuple(float(v) for v in row) for row in reg["rotation"]),  # type: ignore[arg-type]
+            translation=tuple(float(v) for v in reg["translation"]),  # type: ignore[arg-type]
+        )
+    except (KeyError, TypeError, ValueError, ConfigError):
+        return None
 
 
 def _jsonable(obj: Any) -> Any:

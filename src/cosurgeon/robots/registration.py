@@ -36,6 +36,7 @@ __all__ = [
     "RegistrationFile",
     "RegistrationFileError",
     "RegistrationFit",
+    "RegistrationRequiredError",
     "board_points",
     "check_fit",
     "fit_registration",
@@ -61,6 +62,10 @@ class BadRegistrationError(CosurgeonError, ValueError):
 
 class RegistrationFileError(CosurgeonError, ValueError):
     """A registration file is missing, corrupt, of another version, or for another arm."""
+
+
+class RegistrationRequiredError(CosurgeonError, ValueError):
+    """A real arm (not the virtual dVRK) was asked to work in the task frame without a registration."""
 
 
 def board_points(layout: SceneLayout | None = None, n: int = 6) -> list[tuple[str, NDArray[np.float64]]]:

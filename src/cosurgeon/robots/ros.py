@@ -55,6 +55,7 @@ __all__ = [
     "msg_cache_dir",
     "register",
     "ros_modules",
+    "topic_publishers",
     "topic_types",
     "unregister",
 ]
@@ -270,6 +271,22 @@ def topic_types(uri: str | None = None, timeout: float = 0.5) -> dict[str, str]:
             return {}
         return {str(name): str(kind) for name, kind in pairs}
     except (OSError, xmlrpc.client.Error, ValueError, TypeError):
+        return {}
+
+
+def topic_publishers(uri: str | None = None, timeout: float = 0.5) -> dict[str, list[str]]:
+    """The nodes that publish each topic (``{"/PSM1/operating_state": ["/dvrk_system"], ...}``).
+
+    Plain XML-RPC (``getSystemState``), as :func:`master_online`: an empty dict when the master does not answer.
+    """
+    proxy = xmlrpc.client.ServerProxy(uri or master_uri(), transport=_TimeoutTransport(timeout))
+    try:
+        reply: Any = proxy.getSystemState("/cosurgeon_probe")
+        code, _, state = reply
+        if int(code) != 1:
+            return {}
+        return {str(topic): [str(n) for n in nodes] for topic, nodes in state[0]}
+    except (OSError, xmlrpc.client.Error, ValueError, TypeError, IndexError):
         return {}
 
 

@@ -7,7 +7,7 @@ import re
 
 from cosurgeon.errors import ConfigError
 
-__all__ = ["arm_topics", "console_topics", "default_console", "mtm_topics", "parse_robot_spec"]
+__all__ = ["arm_topics", "console_topics", "default_console", "default_pedals", "mtm_topics", "parse_robot_spec"]
 
 _ARM_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
 
@@ -33,13 +33,13 @@ def arm_topics(arm: str) -> dict[str, str]:
 
     Keys: every topic of :data:`~cosurgeon.robots.wire.PSM_TOPICS` (what dvrk_python's ``psm`` creates) and
     :data:`~cosurgeon.robots.wire.ARM_EXTRA_TOPICS` (``error``, ``warning``, ``status``...), and cosurgeon's
-    (``scene``, ``reset``, ``inject_fault``, ``mute``, under ``<arm>/cosurgeon/``).
+    (``scene``, ``reset``, ``inject_fault``, ``mute``, ``virtual``, under ``<arm>/cosurgeon/``).
     """
     from cosurgeon.robots.wire import ARM_EXTRA_TOPICS, PSM_TOPICS
 
     ns = "/" + arm.strip("/")
     names = {k: f"{ns}/{k}" for k, _, _ in (*PSM_TOPICS, *ARM_EXTRA_TOPICS)}
-    names.update({k: f"{ns}/cosurgeon/{k}" for k in ("scene", "reset", "inject_fault", "mute")})
+    names.update({k: f"{ns}/cosurgeon/{k}" for k in ("scene", "reset", "inject_fault", "mute", "virtual")})
     return names
 
 
@@ -48,6 +48,13 @@ def default_console(arm: str) -> str:
     ``"/lab/console"`` (a dVRK system started under a ROS namespace puts its console there too)."""
     parent = arm.strip("/").rpartition("/")[0]
     return f"/{parent}/console" if parent else "/console"
+
+
+def default_pedals(arm: str) -> str:
+    """The foot pedals' namespace beside ``arm`` (an MTM or a PSM): ``"MTMR"`` -> ``"/footpedals"``, ``"lab/MTMR"`` ->
+    ``"/lab/footpedals"`` (as :func:`default_console`)."""
+    parent = arm.strip("/").rpartition("/")[0]
+    return f"/{parent}/footpedals" if parent else "/footpedals"
 
 
 def console_topics(console: str = "/console") -> dict[str, str]:

@@ -21,8 +21,9 @@ tested without an arm:
   the foot pedals, and the console's teleoperation (``/console/teleop/enable``, ``enabled``), which when on also
   writes the PSM's ``servo_cp``.
 
-Frames: poses on the wire are in the PSM base frame, here the RCM frame: world minus ``SceneLayout.rcm``, with the
-identity rotation (a real PSM's base frame is rotated; :class:`~cosurgeon.robots.crtk.Registration` covers both).
+Frames: poses on the wire are in the PSM base frame, by default the RCM frame: world minus ``SceneLayout.rcm``, with the
+identity rotation; ``base_frame`` (``serve-sim --base-frame``) sets another one, as a real PSM's base frame is rotated
+and offset (:class:`~cosurgeon.robots.crtk.Registration` covers both; ``cosurgeon dvrk register`` finds it).
 
 Not CRTK (cosurgeon topics, ``std_msgs``):
 
@@ -33,6 +34,11 @@ Not CRTK (cosurgeon topics, ``std_msgs``):
   start, as a simulator reset does (a real scene source does not; the client's ``move_cp`` does);
 - ``/<arm>/cosurgeon/inject_fault`` (String): go to ``FAULT`` with that error;
 - ``/<arm>/cosurgeon/mute`` (Float64 [s]): stop publishing the arm's motion topics for that long (stale-data tests);
+- ``/<arm>/cosurgeon/virtual`` (String, JSON, latched): the mark of a virtual arm, published by the node that serves
+  the arm (``{"virtual": "cosurgeon virtual dVRK", "cosurgeon_version", "dvrk_version", "registration":
+  {"rotation", "translation"}}``, the registration being the true base-to-task transform). A client that finds this
+  topic published by the same node as ``/<arm>/operating_state`` knows the arm is virtual
+  (:attr:`cosurgeon.robots.crtk.CRTKRobot.virtual`); a real dVRK console publishes no such topic;
 - with a simulated MTM, ``/<MTM>/cosurgeon/pause`` (Bool): stop (True) or resume (False) the MTM's topics.
 """
 
@@ -53,6 +59,7 @@ from numpy.typing import NDArray
 from cosurgeon.errors import ConfigError, CosurgeonError
 from cosurgeon.robots.clock import RateLoop
 from cosurgeon.robots.crtk import SCENE_VERSION
+from cosurgeon.robots.frames import Registration
 from cosurgeon.robots.lifecycle import ArmStatus, arm_display_name
 from cosurgeon.robots.topics import arm_topics, console_topics, default_console, parse_robot_spec
 from cosurgeon.robots.virtual_arm import VirtualArmConfig, VirtualPSM
@@ -124,6 +131,10 @@ class VirtualDVRK:
         console: the console's namespace; None: beside the arm (:func:`~cosurgeon.robots.crtk.default_console`).
         console_teleop: start with the console's teleoperation on (with ``mtm``).
         arm_config: the virtual PSM's tolerances, speeds and life-cycle times.
+        base_frame: the arm's base frame (4, 4): ``measured_cp = base_frame @ local/measured_cp`` (``local/`` is the
+            RCM frame); None: identity.
+        marked: publish ``/<arm>/cosurgeon/virtual``; False: clients take the arm for a real one (they then need a
+            registration, as on a lab's dVRK).
     """
 
     def __init__(
@@ -147,6 +158,8 @@ class VirtualDVRK:
         console: str | None = None,
         console_teleop: bool = False,
         arm_config: VirtualArmConfig | None = None,
+        base_frame: NDArray[np.float64] | None = None,
+        marked: bool = True,
     ) -> None:
         if not (math.isfinite(rate) and 1.0 <= rate <= 1000.0):
             raise ConfigError(f"rate must be within 1..1000 Hz, got {rate!r}")
@@ -170,12 +183,16 @@ class VirtualDVRK:
         self.op_type = operating_state_type_of_version(dvrk_version)
         self.dvrk_version = dvrk_version
         self.start_state = state
+        self.marked = bool(marked)
         self.stats = ServerStats()
         self._rcm = np.array(self.layout.rcm, dtype=np.float64)
         self._build(target, obstacle)
         self.env.reset(seed=seed)
         self.name = arm_display_name(self.arm)
-        self.psm = VirtualPSM(self.name, self.env.sim, self.layout.rcm, arm_config or VirtualArmConfig(), state)
+        base = np.eye(4) if base_frame is None else np.asarray(base_frame, dtype=np.float64)
+        self.psm = VirtualPSM(
+            self.name, self.env.sim, self.layout.rcm, arm_config or VirtualArmConfig(), state, base_frame=base
+        )
         self._session = uuid.uuid4().hex[:12]
         self._seq = 0
         self._reset_count = 0
@@ -205,6 +222,29 @@ class VirtualDVRK:
 
     def _now(self) -> float:
         return time.perf_counter() - self._t0
+
+    @property
+    def registration(self) -> Registration:
+        """The true transform from this arm's base frame (its ``measured_cp``'s) to the task frame: ``p_task = R
+        p_base + t`` (the inverse of the base frame, then the RCM's place on the board)."""
+        inv = np.linalg.inv(self.psm.base_frame)
+        t = inv[:3, 3] + np.asarray(self.layout.rcm, dtype=np.float64)
+        return Registration(
+            rotation=tuple(tuple(float(v) for v in row) for row in inv[:3, :3]),  # type: ignore[arg-type]
+            translation=(float(t[0]), float(t[1]), float(t[2])),
+        )
+
+    def marker(self) -> dict[str, Any]:
+        """The content of ``/<arm>/cosurgeon/virtual`` (see the module docstring)."""
+        from cosurgeon import __version__
+
+        reg = self.registration
+        return {
+            "virtual": "cosurgeon virtual dVRK",
+            "cosurgeon_version": __version__,
+            "dvrk_version": self.dvrk_version,
+            "registration": {"rotation": [list(r) for r in reg.rotation], "translation": list(reg.translation)},
+        }
 
     def _tip_now(self) -> tuple[list[float], float]:
         sim = self.env.sim
@@ -531,6 +571,9 @@ class VirtualDVRK:
                     tcp_nodelay=name in fast,
                 )  # fmt: skip
         self._pub["scene"] = rospy.Publisher(t["scene"], stdm.String, queue_size=100, latch=True)
+        if self.marked:
+            self._pub["virtual"] = rospy.Publisher(t["virtual"], stdm.String, queue_size=1, latch=True)
+            self._pub["virtual"].publish(stdm.String(data=json.dumps(self.marker())))
         handlers: dict[str, Callable[[Any], None]] = {
             "state_command": self._on_state_command,
             "servo_cp": self._on_servo_cp,
