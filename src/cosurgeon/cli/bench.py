@@ -5,9 +5,12 @@ Thin: parse, call :mod:`cosurgeon.bench`, print.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
 from cosurgeon.cli.common import emit_json
+from cosurgeon.errors import ConfigError
 from cosurgeon.operators.registry import make_operator
 
 
@@ -64,7 +67,16 @@ def bench_env_cmd(as_json: bool, quick: bool, episodes: int, rounds: int, seed: 
     help="Also measure a CRTK arm over ROS (e.g. crtk:PSM1, a running `cosurgeon dvrk serve-sim`): round trip and "
     "tick jitter at 100 and 200 Hz.",
 )
-def bench_control_cmd(as_json: bool, agent: str, seed: int, quick: bool, robot_spec: str) -> None:
+@click.option(
+    "--registration",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="The arm's registration (`cosurgeon dvrk register`); a real crtk: arm needs it, and its tool must be in the "
+    "task's workspace before the benchmark moves it.",
+)
+def bench_control_cmd(
+    as_json: bool, agent: str, seed: int, quick: bool, robot_spec: str, registration: Path | None
+) -> None:
     """Per-tick cost of shared control (operator, agent, D, SharedController.step, safety), physics excluded."""
     from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.bench.control import bench_control
@@ -75,6 +87,9 @@ def bench_control_cmd(as_json: bool, agent: str, seed: int, quick: bool, robot_s
         from cosurgeon.robots.crtk import parse_robot_spec
 
         arm = parse_robot_spec(robot_spec)
+        _check_arm(arm, registration)
+    elif registration is not None:
+        raise ConfigError("--registration is for a crtk: robot (the simulator is in the task frame already)")
     result = bench_control(
         lambda: make_operator("simulated", seed),
         lambda cfg: shared_control_agent(agent, cfg),
@@ -102,6 +117,17 @@ def bench_control_cmd(as_json: bool, agent: str, seed: int, quick: bool, robot_s
             f"  ROS {rate} Hz: round trip p50 {r['rtt_p50_ms']:.2f} ms, p99 {r['rtt_p99_ms']:.2f} ms; "
             f"tick lateness p99 {r['jitter_p99_ms']:.2f} ms; missed ticks {r['missed_ticks']} of {r['ticks']}"
         )
+
+
+def _check_arm(arm: str, registration: Path | None) -> None:
+    """Before the loop-back moves the arm: a real arm needs its registration, and the tool in the workspace."""
+    from cosurgeon.robots.crtk import CRTKRobot
+    from cosurgeon.robots.registration import load_registration
+
+    reg = load_registration(registration, arm).registration if registration is not None else None
+    with CRTKRobot(arm, registration=reg) as robot:
+        if robot.status().ready:
+            robot.check_in_workspace("before the benchmark")
 
 
 @bench.command("backend")

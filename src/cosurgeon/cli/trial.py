@@ -7,10 +7,12 @@ metrics of :mod:`cosurgeon.study.metrics`.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import click
 
 from cosurgeon.cli.common import DEVICES, MODES, OBSTACLES, TARGETS, emit_json
+from cosurgeon.errors import ConfigError
 from cosurgeon.operators.base import Operator
 from cosurgeon.operators.registry import device_operator, make_operator
 
@@ -22,7 +24,9 @@ from cosurgeon.operators.registry import device_operator, make_operator
     "operator_spec",
     default="simulated",
     show_default=True,
-    help="'simulated' (typical novice), 'population' (a participant drawn with --seed) or an input log.",
+    help="'simulated' (typical novice), 'population' (a participant drawn with --seed), 'mtm' or 'mtm:<MTM>' (a "
+    "dVRK MTM and the foot pedals over ROS 1: freed at the start, the console's teleoperation turned off and "
+    "watched; docs/dvrk.md) or an input log.",
 )
 @click.option("--agent", default="expert", show_default=True, help="'expert' or a checkpoint / shipped agent.")
 @click.option("--target", type=TARGETS, default="far", show_default=True)
@@ -35,6 +39,12 @@ from cosurgeon.operators.registry import device_operator, make_operator
     default="sim",
     show_default=True,
     help="'sim' (the in-process MuJoCo PSM) or 'crtk:<ARM>' (a dVRK arm over ROS 1, e.g. crtk:PSM1; docs/dvrk.md).",
+)
+@click.option(
+    "--registration",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="The arm's registration to the peg board (`cosurgeon dvrk register --out FILE`); a real crtk: arm needs it.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object (metrics and k_alpha trace summary).")
 @click.option(
@@ -52,6 +62,7 @@ def trial_cmd(
     seed: int,
     time_limit: float,
     robot_spec: str,
+    registration: Path | None,
     as_json: bool,
     record_demos: Path | None,
 ) -> None:
@@ -67,12 +78,17 @@ def trial_cmd(
     cfg = SharedControlConfig(time_limit=time_limit)
     op = make_operator(operator_spec, seed)
     pol = None if mode == "fc" else shared_control_agent(agent, cfg)
-    robot = None if robot_spec == "sim" else make_robot(robot_spec, target, obstacle, cfg.control_dt, cfg.max_speed)
+    robot_kwargs = robot_registration(robot_spec, registration)
+    op.connect()  # a device (an MTM: freed, the console's teleoperation off) before the robot moves
+    robot = None
     try:
+        if robot_spec != "sim":
+            robot = make_robot(robot_spec, target, obstacle, cfg.control_dt, cfg.max_speed, **robot_kwargs)
         r = run_trial(op, pol, as_mode(mode), target, obstacle, seed=seed, config=cfg, robot=robot)
     finally:
         if robot is not None:
             robot.close()
+        op.disconnect()
     if record_demos is not None:
         from cosurgeon.trial.demos import record_trials_as_demos
 
@@ -88,6 +104,7 @@ def trial_cmd(
             "obstacle": obstacle,
             "time_limit": time_limit,
             "robot": robot_spec,
+            **({"registration": str(registration)} if registration is not None else {}),
         },
         seed,
         metrics=metrics,
@@ -95,7 +112,9 @@ def trial_cmd(
     if as_json:
         emit_json(record)
         return
-    outcome = "success" if metrics["success"] else ("placed, with failures" if metrics["placed"] else r.status)
+    outcome: str = "success" if metrics["success"] else ("placed, with failures" if metrics["placed"] else r.status)
+    if r.status == "aborted":
+        outcome += f" ({abort_reason(r.events)})"
     click.echo(
         f"{mode} {target}/{obstacle}: {outcome} in {r.completion_time:.1f} s, human input "
         f"{metrics['human_input_m']:.3f} m, clutch {metrics['clutch_count']}x ({metrics['clutch_time_s']:.1f} s), "
@@ -104,14 +123,39 @@ def trial_cmd(
     )
 
 
+def robot_registration(robot_spec: str, registration: Path | None) -> dict[str, Any]:
+    """The robot's keyword arguments for ``--registration FILE`` (read and checked for the arm), or none.
+
+    Raises:
+        ConfigError: a registration for the simulator.
+        RegistrationFileError: the file is missing, corrupt, of another version or for another arm.
+    """
+    if registration is None:
+        return {}
+    if robot_spec == "sim":
+        raise ConfigError("--registration is for a crtk: robot (the simulator is in the task frame already)")
+    from cosurgeon.robots.registration import load_registration
+    from cosurgeon.robots.topics import parse_robot_spec
+
+    return {"registration": load_registration(registration, parse_robot_spec(robot_spec)).registration}
+
+
+def abort_reason(events: list[dict[str, Any]]) -> str:
+    """Why a trial was aborted, in one line: the abort's reason, and the last device error if any."""
+    reason = next((str(e.get("reason")) for e in reversed(events) if e.get("kind") == "abort"), "aborted")
+    error = next((str(e.get("error")) for e in reversed(events) if e.get("kind") == "device_error"), None)
+    return f"{reason}: {error}" if error else reason
+
+
 @click.command()
 @click.option("--mode", type=MODES, default="sup", show_default=True)
 @click.option(
     "--device",
-    type=click.Choice(list(DEVICES)),
+    type=click.Choice([*DEVICES, "mtm"]),
     default="keyboard",
     show_default=True,
-    help="Input device (keyboard: D/A x, W/S y, E/Q z, J/L yaw, space jaw, C clutch, P take-over pedal).",
+    help="Input device (keyboard: D/A x, W/S y, E/Q z, J/L yaw, space jaw, C clutch, P take-over pedal; mtm: a dVRK "
+    "MTMR and its foot pedals over ROS 1, the console's teleoperation turned off and watched).",
 )
 @click.option("--agent", default="expert", show_default=True, help="'expert' or a checkpoint / shipped agent.")
 @click.option("--target", type=TARGETS, default="far", show_default=True)

@@ -25,7 +25,18 @@ in) and then frees it the way the dVRK's teleoperation does: ``use_gravity_compe
 ``body/servo_cf`` wrench. While the clutch is pressed its orientation is locked (``lock_orientation`` with the
 orientation at the press, ``unlock_orientation`` at the release), as the console's teleoperation does.
 :meth:`MTMOperator.disconnect` holds it (``hold``). ``MTMMap.operator_topic`` (e.g. ``/console/operator_present`` or
-``/footpedals/coag``) makes every reading invalid while the operator is not present.
+``/footpedals/coag``) makes every reading invalid while the operator is not present (the robot holds; longer than the
+controller's ``dropout_abort_s`` aborts the trial).
+
+**The console's teleoperation.** With ``MTMMap.console`` set, :meth:`MTMOperator.connect` turns the console's own
+MTM-to-PSM teleoperation off (``<console>/teleop/enable`` false, then waits for ``teleop/enabled`` false) before it
+frees the MTM: left on, the console drives the MTM and the PSM too. It is then watched: turned back on, :meth:`read`
+raises :class:`~cosurgeon.robots.lifecycle.ConsoleTeleopError` once (the trial loop logs it as a ``device_error``)
+and every later reading is invalid, so the robot holds and the trial aborts at the dropout limit. (A CRTK robot
+watches the same topic and aborts at once.)
+
+``make_operator("mtm")`` (``--operator mtm``, ``mtm:MTMR``, ``mtm:lab/MTML``) builds one with the pedals and the
+console beside the MTM (:func:`mtm_map`), COAG's ``<console>/operator_present`` as the operator-present pedal.
 
 Per tick :meth:`MTMOperator.read` returns the hand's displacement since the previous read (unscaled: the controller
 applies the 0.2 motion scale), rotated into the task frame by ``MTMMap.rotation`` (the MTM's ``measured_cp`` is in the
@@ -38,6 +49,7 @@ reading yet gives ``valid=False`` (and re-bases the displacement, so a recovered
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import time
 from dataclasses import dataclass
@@ -50,7 +62,9 @@ from cosurgeon.geometry import yaw_from_quaternion
 from cosurgeon.operators.base import Connectable, HumanCommand, OperatorContext
 from cosurgeon.operators.device import INVALID, checked_command
 
-__all__ = ["MTMMap", "MTMOperator"]
+__all__ = ["MTMMap", "MTMOperator", "mtm_map"]
+
+_log = logging.getLogger("cosurgeon.dvrk")
 
 
 @dataclass(frozen=True)
@@ -69,6 +83,9 @@ class MTMMap:
         enable_timeout: how long the MTM may take to power [s].
         home_timeout: how long the MTM may take to home [s].
         lock_on_clutch: lock the MTM's orientation while the clutch is pressed.
+        console: the dVRK console's namespace (``/console``) whose teleoperation is turned off at connect and
+            watched; None: left alone.
+        teleop_timeout: how long the console may take to turn its teleoperation off [s].
     """
 
     mtm: str = "MTMR"
@@ -86,6 +103,8 @@ class MTMMap:
     enable_timeout: float = 5.0
     home_timeout: float = 20.0
     lock_on_clutch: bool = True
+    console: str | None = None
+    teleop_timeout: float = 2.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dropout) and self.dropout > 0):
@@ -95,10 +114,37 @@ class MTMMap:
         r = np.asarray(self.rotation, dtype=np.float64)
         if r.shape != (3, 3) or not np.allclose(r @ r.T, np.eye(3), atol=1e-6):
             raise ConfigError("MTMMap.rotation must be a 3x3 rotation matrix")
-        for name in ("enable_timeout", "home_timeout"):
+        for name in ("enable_timeout", "home_timeout", "teleop_timeout"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"MTMMap.{name} must be a positive time [s], got {v!r}")
+
+
+def mtm_map(spec: str = "mtm") -> MTMMap:
+    """The mapping of an ``--operator`` spec ``mtm`` or ``mtm:<MTM>`` (``mtm:MTMR``, ``mtm:MTML``, ``mtm:lab/MTMR``):
+    that MTM (default ``MTMR``), the foot pedals and the console beside it (``/footpedals``, ``/console``; under
+    ``lab/`` for ``lab/MTMR``), the operator present while COAG is pressed (``<console>/operator_present``), the
+    console's teleoperation turned off and watched.
+
+    Raises:
+        ConfigError: a spec of another form.
+    """
+    from cosurgeon.robots.topics import default_console, default_pedals, parse_robot_spec
+
+    if spec == "mtm":
+        name = "MTMR"
+    elif spec.startswith("mtm:"):
+        name = parse_robot_spec("crtk:" + spec[len("mtm:") :])
+    else:
+        raise ConfigError(f"operator spec {spec!r} is not an MTM: use mtm or mtm:<MTM> (e.g. mtm:MTMR)")
+    pedals, console = default_pedals(name), default_console(name)
+    return MTMMap(
+        mtm=name,
+        clutch_topic=f"{pedals}/clutch",
+        pedal_topic=f"{pedals}/camera",
+        operator_topic=f"{console}/operator_present",
+        console=console,
+    )
 
 
 class _Slot:
@@ -123,8 +169,12 @@ class MTMOperator(Connectable):
         self._rot = np.asarray(self.mapping.rotation, dtype=np.float64)
         self._subs: list[Any] = []
         self._pubs: dict[str, Any] = {}
+        self._pub_teleop: Any = None
         self._cp, self._grip, self._clutch, self._pedal = _Slot(), _Slot(), _Slot(), _Slot()
         self._present = _Slot()
+        self._teleop = _Slot()
+        self._teleop_off_at: float | None = None  # when connect made sure the console's teleoperation was off
+        self.fault: str | None = None
         self._locked = False
         self.link: Any = None
         self.reset()
@@ -140,9 +190,10 @@ class MTMOperator(Connectable):
         """
         if self._subs:
             return
+        self.fault = None
         from cosurgeon.robots import ros
         from cosurgeon.robots.link import ArmLink, arm_message_types
-        from cosurgeon.robots.topics import mtm_topics
+        from cosurgeon.robots.topics import console_topics, mtm_topics
 
         m = ros.ros_modules()
         rospy = ros.ensure_node("cosurgeon_mtm")
@@ -165,6 +216,11 @@ class MTMOperator(Connectable):
             ]
             if mp.operator_topic:
                 subs.append(rospy.Subscriber(mp.operator_topic, sm.Joy, store, self._present, queue_size=5))
+            if mp.console:
+                ct = console_topics(mp.console)
+                subs.append(rospy.Subscriber(ct["teleop/enabled"], stdm.Bool, store, self._teleop, queue_size=5))
+                self._pub_teleop = rospy.Publisher(ct["teleop/enable"], stdm.Bool, queue_size=1, latch=True)
+                subs.append(self._pub_teleop)
             pub = rospy.Publisher
             self._pubs = {
                 "use_gravity_compensation": pub(t["use_gravity_compensation"], stdm.Bool, queue_size=1, latch=True),
@@ -176,14 +232,52 @@ class MTMOperator(Connectable):
             return [*subs, *self._pubs.values(), *link.handles(rospy, stdm, crtk)]
 
         self._subs = ros.register(subscribe, f"subscribing to /{mp.mtm}")
-        if mp.free:
-            try:
+        try:
+            if mp.console:
+                self._console_teleop_off()
+            if mp.free:
                 _wait(lambda: link.state.count > 0, mp.enable_timeout, f"no operating_state from /{mp.mtm}")
                 link.bring_up(mp.enable_timeout, mp.home_timeout)
                 self._free()
-            except BaseException:
-                self.disconnect()
-                raise
+        except BaseException:
+            self.disconnect()
+            raise
+
+    def _console_teleop_off(self) -> None:
+        """Turn the console's own teleoperation off and wait until it says so (``MTMMap.console``).
+
+        Raises:
+            ConsoleTeleopError: it stays on.
+        """
+        from cosurgeon.robots.lifecycle import ConsoleTeleopError
+        from cosurgeon.robots.ros import RosTimeoutError
+        from cosurgeon.robots.topics import console_topics
+
+        mp = self.mapping
+        assert mp.console is not None
+        ct = console_topics(mp.console)
+        pub = self._pub_teleop
+        # No console on this master (nobody publishes teleop/enabled): nothing to turn off.
+        with contextlib.suppress(RosTimeoutError):
+            _wait(lambda: pub.get_num_connections() > 0 or self._teleop.msg is not None, 0.5, "")
+        with contextlib.suppress(RosTimeoutError):
+            _wait(lambda: self._teleop.msg is not None, 0.5 if pub.get_num_connections() == 0 else 2.0, "")
+        msg = self._teleop.msg
+        if msg is not None and bool(msg.data):
+            pub.publish(self._bool_cls(data=False))
+            try:
+                _wait(lambda: not bool(self._teleop.msg.data), mp.teleop_timeout, "")
+            except RosTimeoutError:
+                raise ConsoleTeleopError(
+                    f"the dVRK console's teleoperation stays on ({ct['teleop/enabled']}) after {ct['teleop/enable']} "
+                    f"false: it drives /{mp.mtm} and the PSM too; turn it off on the console, then rerun"
+                ) from None
+        self._teleop_off_at = time.perf_counter()
+
+    def _teleop_back_on(self) -> bool:
+        """Whether the console's teleoperation was turned on after :meth:`connect` turned it off."""
+        off_at, msg = self._teleop_off_at, self._teleop.msg
+        return off_at is not None and msg is not None and bool(msg.data) and self._teleop.arrived > off_at
 
     def _publish(self, key: str, msg: Any, wait: float = 2.0) -> None:
         """Publish once the MTM subscribes (ROS 1 drops what is sent before a connection)."""
@@ -219,6 +313,7 @@ class MTMOperator(Connectable):
                 self.hold_mtm()
         ros.unregister(self._subs)
         self._subs, self._pubs = [], {}
+        self._teleop_off_at = None
 
     def reset(self, seed: int | None = None) -> None:
         """Forget the previous hand pose: the next read has zero displacement."""
@@ -230,7 +325,23 @@ class MTMOperator(Connectable):
         return msg is not None and len(msg.buttons) > 0 and int(msg.buttons[0]) == 1
 
     def read(self, context: OperatorContext) -> HumanCommand:
-        """The hand's motion since the last read; ``valid=False`` on a dropout or a bad reading (never raises)."""
+        """The hand's motion since the last read; ``valid=False`` on a dropout or a bad reading.
+
+        Never raises, but once: :class:`~cosurgeon.robots.lifecycle.ConsoleTeleopError` when the console's
+        teleoperation is turned back on (``MTMMap.console``); every reading after that is invalid.
+        """
+        if self.fault is not None:
+            return INVALID
+        if self._teleop_back_on():
+            from cosurgeon.robots.lifecycle import ConsoleTeleopError
+
+            topic = self._teleop_topic()
+            self.fault = (
+                f"the dVRK console's teleoperation was turned on mid-trial ({topic}): it drives /{self.mapping.mtm} "
+                "and the PSM too, the trial is aborted; turn it off on the console, then rerun the trial"
+            )
+            _log.error(self.fault)
+            raise ConsoleTeleopError(self.fault)
         try:
             msg = self._cp.msg
             if msg is None or time.perf_counter() - self._cp.arrived > self.mapping.dropout:
@@ -263,6 +374,11 @@ class MTMOperator(Connectable):
             return checked_command(dpos, dyaw, jaw_closed=jaw_closed, clutch=clutch, pedal=self._pressed(self._pedal))
         except Exception:  # a read never raises: the robot holds instead
             return INVALID
+
+    def _teleop_topic(self) -> str:
+        from cosurgeon.robots.topics import console_topics
+
+        return console_topics(self.mapping.console or "/console")["teleop/enabled"]
 
     def _lock_orientation(self, clutch: bool, q: Any) -> None:
         """Lock the MTM's orientation at the clutch press, unlock it at the release (the console's teleoperation)."""

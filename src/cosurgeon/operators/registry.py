@@ -24,16 +24,24 @@ def make_operator(spec: str, seed: int = 0) -> Operator:
     Args:
         spec: ``"simulated"`` (a typical novice, :class:`~cosurgeon.operators.simulated.SimulatedSurgeon`),
             ``"population"`` (a participant drawn with ``seed`` from
-            :class:`~cosurgeon.operators.population.SurgeonPopulation`) or the path of an input log (replayed by
+            :class:`~cosurgeon.operators.population.SurgeonPopulation`), ``"mtm"`` or ``"mtm:<MTM>"`` (a dVRK MTM
+            and the foot pedals over ROS 1, :class:`~cosurgeon.operators.mtm.MTMOperator` with
+            :func:`~cosurgeon.operators.mtm.mtm_map`: it must be connected, which frees the MTM and turns the
+            console's teleoperation off) or the path of an input log (replayed by
             :class:`~cosurgeon.operators.replay.ReplayOperator`).
         seed: the population seed of ``"population"``.
 
     Raises:
+        ConfigError: an ``mtm:`` spec that names no valid MTM.
         InputLogError: the log cannot be read as an input log.
         OSError: the log file cannot be opened.
     """
     from cosurgeon.operators.replay import ReplayOperator
 
+    if spec == "mtm" or spec.startswith("mtm:"):
+        from cosurgeon.operators.mtm import MTMOperator, mtm_map
+
+        return MTMOperator(mtm_map(spec))
     if spec in ("simulated", "population"):
         from cosurgeon.operators.population import SurgeonPopulation
         from cosurgeon.operators.simulated import SimulatedSurgeon
@@ -45,7 +53,8 @@ def make_operator(spec: str, seed: int = 0) -> Operator:
 
 
 def device_operator(device: str) -> Operator:
-    """A new operator for an input device (one of :data:`DEVICES`); it opens the device in ``connect()``.
+    """A new operator for an input device (one of :data:`DEVICES`, or ``"mtm"``: a dVRK MTMR over ROS 1, as
+    ``make_operator("mtm")``); it opens the device in ``connect()``.
 
     Raises:
         ConfigError: ``device`` is not one of :data:`DEVICES`.
@@ -62,6 +71,10 @@ def device_operator(device: str) -> Operator:
         from cosurgeon.operators.spacemouse import SpaceMouseOperator
 
         return SpaceMouseOperator()
+    if device == "mtm":
+        from cosurgeon.operators.mtm import MTMOperator, mtm_map
+
+        return MTMOperator(mtm_map("mtm"))
     if device == "haptic":
         from cosurgeon.operators.haptic import HapticOperator
 
