@@ -89,6 +89,9 @@ def test_expert_evaluate_json() -> None:
         (["render", "--out", "x.avi"], "must end in .mp4 or .gif"),
         (["expert", "evaluate", "--episodes", "0"], "Invalid value for '--episodes'"),
         (["frobnicate"], "No such command"),
+        (["trial", "--registration", "board.json"], "--registration is for a crtk: robot"),
+        (["trial", "--operator", "mtm:"], "names no valid MTM: use mtm:<MTM>"),
+        (["dvrk", "register", "--robot", "crtk:PSM1", "--out", "b.json", "--points", "3"], "Invalid value"),
     ],
 )
 def test_bad_input_is_one_line_error(args: list[str], message: str) -> None:

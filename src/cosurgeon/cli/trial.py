@@ -84,7 +84,9 @@ def trial_cmd(
     try:
         if robot_spec != "sim":
             robot = make_robot(robot_spec, target, obstacle, cfg.control_dt, cfg.max_speed, **robot_kwargs)
-        r = run_trial(op, pol, as_mode(mode), target, obstacle, seed=seed, config=cfg, robot=robot)
+        # A person's hand on the simulator: pace the ticks to the wall clock (a CRTK robot paces itself).
+        realtime = robot is None and operator_spec.split(":")[0] == "mtm"
+        r = run_trial(op, pol, as_mode(mode), target, obstacle, seed=seed, config=cfg, robot=robot, realtime=realtime)
     finally:
         if robot is not None:
             robot.close()

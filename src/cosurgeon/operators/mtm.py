@@ -134,7 +134,10 @@ def mtm_map(spec: str = "mtm") -> MTMMap:
     if spec == "mtm":
         name = "MTMR"
     elif spec.startswith("mtm:"):
-        name = parse_robot_spec("crtk:" + spec[len("mtm:") :])
+        try:
+            name = parse_robot_spec("crtk:" + spec[len("mtm:") :])
+        except ConfigError:
+            raise ConfigError(f"operator spec {spec!r} names no valid MTM: use mtm:<MTM>, e.g. mtm:MTMR") from None
     else:
         raise ConfigError(f"operator spec {spec!r} is not an MTM: use mtm or mtm:<MTM> (e.g. mtm:MTMR)")
     pedals, console = default_pedals(name), default_console(name)
