@@ -65,6 +65,7 @@ from cosurgeon.robots.clock import RateLoop
 from cosurgeon.robots.frames import Registration, yaw_of
 from cosurgeon.robots.lifecycle import ArmFaultError, ArmStateError, ArmStatus, ConsoleTeleopError, RobotFaultError
 from cosurgeon.robots.link import ArmLink, Latest, arm_message_types
+from cosurgeon.robots.scene import SCENE_SOURCES, InferredScene, InferredSceneConfig, seeded_start
 from cosurgeon.robots.setpoint import StreamLimits, bound_jaw, bound_setpoint
 from cosurgeon.robots.topics import arm_topics, console_topics, default_console, mtm_topics, parse_robot_spec
 from cosurgeon.robots.wire import CP_TYPES, fill_pose, matrix_from_quaternion, pose_of, quaternion_from_matrix
@@ -213,6 +214,11 @@ class CRTKRobot:
         layout: the board geometry for the goal peg when the scene source does not send ``goal_pos``.
         max_speed: the fastest translation streamed [m/s] (the controller's speed scale; the step bound is
             ``max_speed * control_dt``).
+        scene: where the block's state comes from: ``"topic"`` (default: a scene source on ``/<arm>/cosurgeon/scene``,
+            a tracker or the virtual dVRK's physics) or ``"inferred"`` (no tracker: :class:`~cosurgeon.robots.scene.
+            InferredScene`, from the registered board and the jaw, which the experimenter confirms or corrects with
+            :meth:`mark` and :meth:`confirm_outcome`).
+        scene_config: the inferred scene's thresholds (``scene="inferred"`` only).
 
     Raises:
         RosMissingError: ROS 1 is not installed.
@@ -230,8 +236,15 @@ class CRTKRobot:
         config: CRTKConfig | None = None,
         layout: SceneLayout | None = None,
         max_speed: float = 0.05,
+        scene: str = "topic",
+        scene_config: InferredSceneConfig | None = None,
     ) -> None:
         from cosurgeon.robots import ros
+
+        if scene not in SCENE_SOURCES:
+            raise ConfigError(f"unknown scene source {scene!r}; use {' or '.join(SCENE_SOURCES)}")
+        if scene_config is not None and scene != "inferred":
+            raise ConfigError("scene_config sets the inferred scene's thresholds: pass scene='inferred' with it")
 
         if target not in ("close", "far"):
             raise ConfigError(f"unknown target {target!r}; use close or far")
@@ -256,6 +269,10 @@ class CRTKRobot:
             cfg.jaw_rate * control_dt * slack,
         )
         self.layout = layout or SceneLayout()
+        self.scene_source = scene
+        self._inferred = InferredScene(target, self.layout, scene_config) if scene == "inferred" else None
+        self._ticks = 0
+        self._outcome: bool | None = None
         pegs = peg_positions(self.layout)
         goal_peg = self.layout.close_peg if target == "close" else self.layout.far_peg
         self._layout_goal = (float(pegs[goal_peg][0]), float(pegs[goal_peg][1]), float(self.layout.peg_height))
@@ -306,16 +323,18 @@ class CRTKRobot:
                     rospy.Subscriber(t["setpoint_cp"], cp, self._on_latest, self._setp, queue_size=1),
                     rospy.Subscriber(t["jaw/measured_js"], sm.JointState, self._on_latest, self._jaw, queue_size=1),
                     rospy.Subscriber(ct["teleop/enabled"], stdm.Bool, self._on_latest, self._teleop, queue_size=5),
-                    rospy.Subscriber(t["scene"], stdm.String, self._on_scene, queue_size=100),
                 ]
+                if self._inferred is None:  # the inferred scene needs no scene source
+                    self._subs.append(rospy.Subscriber(t["scene"], stdm.String, self._on_scene, queue_size=100))
                 self._pub_servo = rospy.Publisher(t["servo_cp"], cp, queue_size=1, tcp_nodelay=True)
                 self._pub_move = rospy.Publisher(t["move_cp"], cp, queue_size=1)
                 self._pub_jaw = rospy.Publisher(t["jaw/servo_jp"], sm.JointState, queue_size=1, tcp_nodelay=True)
                 self._pub_hold = rospy.Publisher(t["hold"], stdm.Empty, queue_size=1)
                 self._pub_teleop = rospy.Publisher(ct["teleop/enable"], stdm.Bool, queue_size=1, latch=True)
-                self._pub_reset = rospy.Publisher(t["reset"], stdm.String, queue_size=1)
-                self._pubs = [self._pub_servo, self._pub_move, self._pub_jaw, self._pub_hold, self._pub_teleop,
-                              self._pub_reset]  # fmt: skip
+                self._pubs = [self._pub_servo, self._pub_move, self._pub_jaw, self._pub_hold, self._pub_teleop]
+                if self._inferred is None:
+                    self._pub_reset = rospy.Publisher(t["reset"], stdm.String, queue_size=1)
+                    self._pubs.append(self._pub_reset)
                 self._subs += self.link.handles(rospy, stdm, crtk)
 
             ros.register(connect, f"connecting to /{self.arm}", cfg.connect_timeout, self._master_uri)
@@ -634,22 +653,27 @@ class CRTKRobot:
         if stale:
             self._stale_ticks += 1
             self.hold()
+        self._ticks += 1
+        if self._inferred is not None:
+            self._inferred_update(self.trial_time)
         with self._lock:
             events, self._events = self._events, []
             sc = self._scene.data
             scene_age = time.perf_counter() - self._scene.arrived
+        success = bool(sc.get("success", False)) if self._outcome is None else self._outcome
         refused, self._refused = self._refused, {}
         limited, self._limited = self._limited, {}
         state = self.operating_state()
         return TaskStatus(
             events=tuple(events),
             failures=tuple(str(e.get("kind")) for e in events if e.get("kind") in FAILURE_KINDS),
-            success=bool(sc.get("success", False)),
+            success=success,
             grasped=bool(sc.get("grasped", False)),
             block_location=str(sc.get("block_location", "")),
             stage=str(sc.get("stage", "approach")),
             extra={
                 "operating_state": state,
+                "pending": bool(sc.get("pending", False)),
                 "enabled": state == "ENABLED",
                 "stale": stale,
                 "measured_age": age,
@@ -813,18 +837,23 @@ class CRTKRobot:
         self._streaming_since = None
         t0 = time.perf_counter()
         rid = uuid.uuid4().hex[:12]
-        req = {"id": rid, "seed": seed, "options": _jsonable(options), "target": self.target, "obstacle": self.obstacle}
         limit = self.config.reset_timeout
         hint = (
             f"no scene source answered the reset on {self.topics['reset']} within {limit:g} s: run "
             f"`cosurgeon dvrk serve-sim --arm {self.arm}` (or your scene tracker)"
         )
-        self._wait(lambda: self._pub_reset.get_num_connections() > 0, min(limit, 5.0), hint)
-        self._pub_reset.publish(self._str_cls(data=json.dumps(req)))
-        self._wait(lambda: self._scene.data.get("reset_id") == rid, limit, hint)
-        err = self._scene.data.get("error")
-        if err:
-            raise StartStateError(f"the scene source rejected the start state: {err}")
+        if self._inferred is None:
+            req = {"id": rid, "seed": seed, "options": _jsonable(options), "target": self.target,
+                   "obstacle": self.obstacle}  # fmt: skip
+            self._wait(lambda: self._pub_reset.get_num_connections() > 0, min(limit, 5.0), hint)
+            self._pub_reset.publish(self._str_cls(data=json.dumps(req)))
+            self._wait(lambda: self._scene.data.get("reset_id") == rid, limit, hint)
+            err = self._scene.data.get("error")
+            if err:
+                raise StartStateError(f"the scene source rejected the start state: {err}")
+        else:
+            self._inferred_reset(seed, options)
+            hint = f"/{self.arm} publishes no measured_cp: check the dVRK console (or serve-sim)"
         t_scene = time.perf_counter()
         self._console_teleop_off()
         if self.config.enable_on_reset:
@@ -854,6 +883,9 @@ class CRTKRobot:
             )
         with self._lock:
             self._events = []
+        if self._inferred is not None:
+            self._inferred_start()
+        self._ticks, self._outcome = 0, None
         self._reset_stream()
         self._refused, self._limited = {}, {}
         self.timings = {"scene": t_scene - t0, "enable_home": t_up - t_scene, "move_to_start": t_moved - t_up}
@@ -867,6 +899,97 @@ class CRTKRobot:
             stage=str(sc.get("stage", "approach")),
             extra={"operating_state": self.operating_state(), "reset_id": rid, "timings": dict(self.timings)},
         )
+
+    # ------------------------------------------------------------------------------------------ the inferred scene
+    def _inferred_reset(self, seed: int | None, options: dict[str, Any] | None) -> None:
+        """The inferred scene's new trial: the block back on its peg, the start pose from ``options``' ``tip_pos``
+        and ``tip_yaw``, else the seed's draw (:func:`~cosurgeon.robots.scene.seeded_start`), else where the tool is.
+
+        Raises:
+            StartStateError: options the inferred scene cannot set up (a held block, a block off the pegs).
+        """
+        assert self._inferred is not None
+        opts = dict(options or {})
+        unsupported = sorted(set(opts) - {"tip_pos", "tip_yaw", "block_peg", "block_yaw", "jaw_angle"})
+        if unsupported or opts.get("grasped"):
+            raise StartStateError(
+                "the inferred scene starts the block on a peg with the jaws empty; it cannot set "
+                f"{unsupported or ['grasped']}"
+            )
+        self._inferred.reset(opts.get("block_peg"), float(opts.get("block_yaw", 0.0)))
+        data: dict[str, Any] = self._inferred.scene()
+        if "tip_pos" not in opts and seed is not None:
+            tip, yaw = seeded_start(seed, self.target, self.obstacle, self.layout)
+            data.update(start_tip=[float(v) for v in tip], start_yaw=yaw)
+        with self._lock:
+            self._scene = _Scene(data, time.perf_counter())
+
+    def _inferred_update(self, t: float) -> None:
+        """Feed the inferred scene this period's tip and jaw (the jaw's last command when it reports none)."""
+        assert self._inferred is not None
+        here = self.measured_cp().value
+        jaw = self.measured_jaw().value
+        if not math.isfinite(jaw) and self._last_jaw is not None:
+            jaw = self._last_jaw
+        self._inferred.update(here.position, here.yaw, jaw, t)
+        self._publish_inferred()
+
+    def _publish_inferred(self) -> None:
+        assert self._inferred is not None
+        events = self._inferred.take_events()
+        with self._lock:
+            self._events.extend(events)
+            self._scene = _Scene(self._inferred.scene(), time.perf_counter())
+
+    def _inferred_start(self) -> None:
+        """The jaw's state at the start of the trial (no event), after the move to the start pose."""
+        self._inferred_update(0.0)
+        assert self._inferred is not None
+        with self._lock:
+            self._events = []
+
+    # ----------------------------------------------------------------------------------------- the experimenter
+    @property
+    def trial_time(self) -> float:
+        """Control periods since the last :meth:`reset` times ``control_dt`` [s] (the trial loop's clock)."""
+        return self._ticks * self.control_dt
+
+    def mark(self, kind: str, t: float | None = None) -> None:
+        """The experimenter marks a failure (``drop``, ``collision``, ``off_board``) at trial time ``t`` [s] (default
+        now); it is one of the next tick's events (``source: experimenter``), so the trial counts it as a failure.
+        With the inferred scene a drop also puts the block on the board.
+
+        Raises:
+            ConfigError: an unknown kind.
+        """
+        from cosurgeon.robots.scene import MARKS
+
+        if kind not in MARKS:
+            raise ConfigError(f"unknown mark {kind!r}; use one of {', '.join(MARKS)}")
+        when = self.trial_time if t is None else float(t)
+        if self._inferred is not None:
+            self._inferred.mark(kind, when)
+            self._publish_inferred()
+            return
+        with self._lock:
+            self._events.append({"kind": kind, "time": when, "source": "experimenter"})
+
+    def confirm_outcome(self, placed: bool, t: float | None = None) -> None:
+        """The experimenter's outcome at trial time ``t`` [s]: placed (the next tick reports ``success``, and the trial
+        ends) or not (a placement the scene reported is overruled until the next reset)."""
+        when = self.trial_time if t is None else float(t)
+        if self._inferred is not None:
+            self._inferred.confirm(placed, when)
+            self._publish_inferred()
+            return
+        self._outcome = bool(placed)
+        with self._lock:
+            self._events.append({"kind": "outcome", "time": when, "source": "experimenter", "placed": bool(placed)})
+
+    @property
+    def outcome_pending(self) -> bool:
+        """A placement waits for the experimenter's confirmation (the inferred scene's ``confirm_placement``)."""
+        return bool(self._scene.data.get("pending", False))
 
     def snapshot(self) -> Any:
         """None: a real arm has no simulator state (the planner starts from :meth:`observation`)."""
