@@ -146,7 +146,7 @@ class InferredScene:
     @property
     def goal_pos(self) -> NDArray[np.float64]:
         """The goal peg's top centre (3,) [m]."""
-        p = self._pegs[self.goal_peg].copy()
+        p: NDArray[np.float64] = self._pegs[self.goal_peg].copy()
         p[2] = self.layout.peg_height
         return p
 
