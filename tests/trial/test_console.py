@@ -65,7 +65,7 @@ def test_abort_stops_the_trial_and_q_stops_the_study() -> None:
     robot = _Robot()
     console.before_trial(0, SPEC)
     assert _run(console, robot, 5) == "stop"
-    with pytest.raises(ConsoleQuitError, match="before trial 2; run the same command again"):
+    with pytest.raises(ConsoleQuitError, match="before trial 2"):
         console.before_trial(1, SPEC)
 
 

@@ -78,6 +78,41 @@ def demos() -> None:
     help="Std of the noise on the expert's velocity commands (fraction of full speed).",
 )
 @click.option("--overwrite", is_flag=True, help="Replace an existing dataset at --out.")
+@click.option(
+    "--robot",
+    "robot_spec",
+    default="sim",
+    show_default=True,
+    help="'sim' (the scripted expert in the simulator), or 'crtk:<ARM>': a person's demonstrations on a dVRK (FC "
+    "trials, seed + i each), with the experimenter's console in this terminal (docs/dvrk.md).",
+)
+@click.option(
+    "--operator",
+    default=None,
+    help="With a crtk robot: the person's input device, or 'simulated' (the simulated surgeon, for a rehearsal).",
+)
+@click.option(
+    "--scene",
+    type=click.Choice(["inferred", "topic"]),
+    default="inferred",
+    show_default=True,
+    help="With a crtk robot: the block's state inferred from the board and the jaw, or from a scene topic.",
+)
+@click.option(
+    "--confirm-placement/--auto-placement",
+    default=True,
+    show_default=True,
+    help="With a crtk robot and the inferred scene: a placement counts once the experimenter confirms it (key y).",
+)
+@click.option(
+    "--console-keys",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="With a crtk robot: the console reads this script ('WHEN KEY' lines) instead of the terminal's keys.",
+)
+@click.option(
+    "--time-limit", type=click.FloatRange(min=1.0), default=300.0, show_default=True, help="With a crtk robot [s]."
+)
 def demos_record(
     out: Path,
     n: int,
@@ -88,9 +123,27 @@ def demos_record(
     obstacle_poses: str,
     action_noise: float,
     overwrite: bool,
+    robot_spec: str,
+    operator: str | None,
+    scene: str,
+    confirm_placement: bool,
+    console_keys: Path | None,
+    time_limit: float,
 ) -> None:
-    """Record scripted-expert demonstrations (by default all from the same start, as in the paper)."""
+    """Record demonstrations: the scripted expert's (by default all from the same start, as in the paper), or a
+    person's on a dVRK (--robot crtk:<ARM> --operator DEVICE)."""
     from cosurgeon.data.demos import record_demos
+
+    if robot_spec != "sim":
+        if operator is None:
+            raise click.UsageError("--robot crtk:<ARM> records a person: pass their device with --operator")
+        _record_on_robot(out, n, target, obstacle, seed, overwrite, robot_spec, operator, scene, confirm_placement,
+                         console_keys, time_limit)  # fmt: skip
+        return
+    if operator is not None or console_keys is not None:
+        raise click.UsageError(
+            "--operator and --console-keys are for --robot crtk:<ARM>; the simulator records the expert"
+        )
 
     if obstacle_poses == "random" and obstacle != "physical":
         raise click.UsageError("--obstacle-poses random moves the physical obstacle: add --obstacle physical")
@@ -122,3 +175,41 @@ def demos_info(path: Path) -> None:
         f"{path}: {len(trajs)} episodes, {sum(lengths)} steps (min {min(lengths)}, max {max(lengths)}), "
         f"{sum(t.success for t in trajs)} successful"
     )
+
+
+def _record_on_robot(out: Path, n: int, target: str, obstacle: str, seed: int, overwrite: bool, robot_spec: str,
+                     operator: str, scene: str, confirm: bool, console_keys: Path | None,
+                     time_limit: float) -> None:  # fmt: skip
+    """A person's FC trials on a crtk robot, with the experimenter's console, written as a demonstration set."""
+    import functools
+
+    from cosurgeon.cli.person import PersonOnRobot
+    from cosurgeon.control.controller import SharedControlConfig
+    from cosurgeon.robots.registry import check_robot_reachable
+    from cosurgeon.trial.console import ConsoleQuitError, console_trial
+    from cosurgeon.trial.demos import record_person_demos
+
+    person = PersonOnRobot(robot_spec, scene, confirm, console_keys)
+    check_robot_reachable(robot_spec)
+    cfg = SharedControlConfig(time_limit=time_limit)
+    with person.console() as console:
+        try:
+            rec = record_person_demos(
+                out,
+                n,
+                functools.partial(console_trial, console=console, make_robot=person.make_robot),
+                lambda: person.operator(operator),
+                f"{operator} on {robot_spec}",
+                target,
+                obstacle,
+                seed,
+                cfg,
+                before_trial=console.before_trial,
+                overwrite=overwrite,
+            )
+        except ConsoleQuitError as exc:
+            click.echo(f"{exc} (the demonstrations so far are in {out})", err=True)
+            return
+    steps = [e["steps"] for e in rec["episodes"]]
+    placed = sum(bool(e["success"]) for e in rec["episodes"])
+    click.echo(f"recorded {len(steps)} demonstrations ({sum(steps)} steps, {placed} placed) by {operator} to {out}")

@@ -15,6 +15,7 @@ import click
 
 from cosurgeon.cli.backend_options import backend_from_options, backend_options
 from cosurgeon.cli.common import DEVICES, emit_json
+from cosurgeon.cli.person import PersonOnRobot, cooked
 from cosurgeon.errors import ConfigError, CosurgeonError
 from cosurgeon.operators.registry import device_operator
 
@@ -122,7 +123,30 @@ def study() -> None:
     "robot_spec",
     default="sim",
     show_default=True,
-    help="'sim', or 'crtk:<ARM>' to run the simulated participants' trials on a dVRK over ROS (docs/dvrk.md).",
+    help="'sim', or 'crtk:<ARM>' to run the trials on a dVRK over ROS (docs/dvrk.md): the simulated participants', "
+    "or with --participant one person's, with the experimenter's console in this terminal.",
+)
+@click.option(
+    "--scene",
+    type=click.Choice(["inferred", "topic"]),
+    default="inferred",
+    show_default=True,
+    help="A person on a crtk robot: the block's state inferred from the board and the jaw (no tracker), or from a "
+    "scene source on /<ARM>/cosurgeon/scene (a tracker, the virtual dVRK's physics).",
+)
+@click.option(
+    "--confirm-placement/--auto-placement",
+    default=True,
+    show_default=True,
+    help="A person on a crtk robot with the inferred scene: a placement counts once the experimenter confirms it "
+    "(key y), or at once.",
+)
+@click.option(
+    "--console-keys",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="The experimenter's console reads this script ('WHEN KEY' lines: a time [s], start or pending) instead of "
+    "the terminal's keys (rehearsals, tests).",
 )
 @click.option(
     "--agent-alone/--no-agent-alone",
@@ -149,6 +173,9 @@ def study_run(
     max_trials: int | None,
     tlx: bool,
     robot_spec: str,
+    scene: str,
+    confirm_placement: bool,
+    console_keys: Path | None,
     agent_alone: bool,
     surgeons: str,
     backend: str,
@@ -174,7 +201,20 @@ def study_run(
         from cosurgeon.study.calibration import load_calibration
 
         factory = load_calibration(protocol if surgeons == "calibrated" else surgeons).factory()
-    if operator == "simulated":
+    if console_keys is not None and (participant is None or robot_spec == "sim"):
+        raise click.UsageError("--console-keys is for a person on a crtk robot: add --participant N --robot crtk:<ARM>")
+    if participant is not None and robot_spec != "sim":
+        from cosurgeon.study.runner import study_status
+        from cosurgeon.trial.console import ConsoleQuitError
+
+        person = PersonOnRobot(robot_spec, scene, confirm_placement, console_keys)
+        try:
+            status = _run_person_on_robot(person, db_path, protocol, participant, seed, operator, make_agent, cfg,
+                                          agent, tlx)  # fmt: skip
+        except ConsoleQuitError as exc:  # the experimenter's choice, not an error
+            click.echo(f"{exc}; run the same command again to go on from it", err=True)
+            status = study_status(db_path)
+    elif operator == "simulated":
         if participant is not None:
             raise click.UsageError("--participant is for a person at a device; simulated studies use --participants")
         be = None if backend == "local" else backend_from_options(backend, workers, address)
@@ -256,6 +296,56 @@ def _run_person_cli(
         before_trial=before,
         after_block=after,
     )
+
+
+def _run_person_on_robot(
+    person: PersonOnRobot,
+    db_path: Path,
+    protocol: str,
+    participant: int,
+    seed: int,
+    operator: str,
+    make_agent: Any,
+    cfg: Any,
+    agent: str,
+    tlx: bool,
+) -> dict[str, Any]:
+    """One person on a crtk robot through the study runner, with the experimenter's console: the forms of
+    :func:`cosurgeon.study.forms.after_block_forms` at the terminal (not for the simulated stand-in)."""
+    import functools
+
+    from cosurgeon.robots.registry import check_robot_reachable
+    from cosurgeon.study.forms import after_block_forms
+    from cosurgeon.study.protocol import get_protocol
+    from cosurgeon.study.runner import run_person
+    from cosurgeon.study.storage import StudyDB
+    from cosurgeon.trial.console import console_trial
+
+    check_robot_reachable(person.robot_spec)  # before anything is stored
+    proto = get_protocol(protocol)
+    with person.console() as console:
+
+        def after(p: int, block_i: int, block: Any) -> None:
+            if operator == "simulated":
+                return  # a rehearsal: the stand-in answers no questionnaire
+            with StudyDB.open(db_path, create=False) as db, cooked(console.keys):
+                after_block_forms(db, proto, p, block_i, block.phase, ClickPrompter(err=False), tlx=tlx)
+
+        return run_person(
+            db_path,
+            proto,
+            participant,
+            seed,
+            lambda: person.operator(operator),
+            make_agent,
+            cfg,
+            functools.partial(console_trial, console=console, make_robot=person.make_robot),
+            operator,
+            agent_name=agent,
+            before_trial=console.before_trial,
+            after_block=after,
+            record=person.record(operator),
+        )
 
 
 def _distances_mm(text: str, name: str) -> list[float]:

@@ -248,6 +248,7 @@ def run_person(
     agent_name: str = "expert",
     before_trial: Callable[[int, TrialSpec], None] | None = None,
     after_block: Callable[[int, int, Block], None] | None = None,
+    record: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) the protocol for one person at an input device; returns :func:`study_status`.
 
@@ -267,6 +268,7 @@ def run_person(
             wait for the person to be ready).
         after_block: called with ``(participant, block_index, block)`` when a block is complete (e.g. for a
             NASA-TLX form).
+        record: more of the study's configuration to record in the database (e.g. the robot and its scene source).
     """
     from cosurgeon.provenance import config_dict, package_versions
 
@@ -276,6 +278,7 @@ def run_person(
             "operator": "person",
             "agent": agent_name,
             "shared_control": config_dict(config),
+            **(record or {}),
         }
         db.bind(protocol.name, seed, cfg_dict, package_versions())
         pseed = person_seed(seed, participant)

@@ -203,6 +203,7 @@ class TerminalKeys:
             )
         self._q: queue.Queue[str] = queue.Queue()
         self._stop = threading.Event()
+        self._paused = threading.Event()
         self._saved: Any = None
         self._thread: threading.Thread | None = None
 
@@ -226,9 +227,28 @@ class TerminalKeys:
         if self._saved is not None:
             termios.tcsetattr(sys.stdin.fileno(), termios.TCSADRAIN, self._saved)
 
+    @contextlib.contextmanager
+    def suspended(self) -> Iterator[None]:
+        """The terminal in its normal mode (lines, echo) meanwhile, for a form; the key reader waits."""
+        import termios
+        import tty
+
+        fd = sys.stdin.fileno()
+        self._paused.set()
+        time.sleep(0.15)  # the reader's select times out
+        termios.tcsetattr(fd, termios.TCSADRAIN, self._saved)
+        try:
+            yield
+        finally:
+            tty.setcbreak(fd)
+            self._paused.clear()
+
     def _read(self) -> None:
         fd = sys.stdin.fileno()
         while not self._stop.is_set():
+            if self._paused.is_set():
+                time.sleep(0.05)
+                continue
             ready, _, _ = select.select([fd], [], [], 0.1)
             if ready:
                 ch = os.read(fd, 1).decode(errors="ignore").lower()
@@ -305,9 +325,7 @@ class ExperimenterConsole:
         st.prompt = False
         self.history.append((index, 0.0, key))
         if key == "q":
-            raise ConsoleQuitError(
-                f"the experimenter stopped before trial {index + 1}; run the same command again to go on from it"
-            )
+            raise ConsoleQuitError(f"the experimenter stopped before trial {index + 1}")
 
     def wrap(self, operator: Operator) -> Operator:
         """``operator``, with its first reading after each pause zeroed (the hand moved while the arm held)."""

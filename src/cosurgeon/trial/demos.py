@@ -1,13 +1,19 @@
-"""Shared-control trials written as a demonstration set (Minari), through the expert recorder's writer."""
+"""Shared-control trials written as a demonstration set (Minari), through the expert recorder's writer; a person's
+demonstrations on a robot (:func:`record_person_demos`)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cosurgeon.trial.log import TrialResult
 
-__all__ = ["record_trials_as_demos"]
+if TYPE_CHECKING:
+    from cosurgeon.control.controller import SharedControlConfig
+    from cosurgeon.operators.base import Operator
+
+__all__ = ["record_person_demos", "record_trials_as_demos"]
 
 
 def record_trials_as_demos(
@@ -70,3 +76,50 @@ def record_trials_as_demos(
         results[0].seed,
         episodes=episodes,
     )
+
+
+def record_person_demos(
+    out: Path | str,
+    n: int,
+    run_one: Callable[..., TrialResult],
+    make_operator: Callable[[], Operator],
+    operator_name: str,
+    target: str,
+    obstacle: str,
+    seed: int,
+    config: SharedControlConfig,
+    before_trial: Callable[[int, Any], None] | None = None,
+    overwrite: bool = False,
+) -> dict[str, Any]:
+    """Record ``n`` demonstrations by a person (trials in FC mode, no agent) and write them as a demonstration set
+    (:func:`record_trials_as_demos`); returns the sidecar record.
+
+    Trial ``i`` has the seed ``seed + i`` (its start pose). An aborted trial is not kept and is run again with the
+    same seed. ``before_trial`` (e.g. the experimenter's console) is called with ``(i, spec)`` before each.
+
+    Raises:
+        DemoFileError: ``out`` exists and is not empty (without ``overwrite``), checked before the first trial.
+        ConsoleQuitError: raised by ``before_trial`` when the experimenter stops; the trials so far are written first.
+    """
+    from cosurgeon.data.demos import DemoFileError
+    from cosurgeon.study.protocol import TrialSpec
+    from cosurgeon.trial.console import ConsoleQuitError
+
+    out = Path(out)
+    if out.exists() and any(out.iterdir()) and not overwrite:
+        raise DemoFileError(f"{out} already exists and is not empty; choose another directory")
+    spec = TrialSpec(block=0, phase="demo", mode="fc", target=target, obstacle=obstacle)
+    results: list[TrialResult] = []
+    try:
+        while len(results) < n:
+            i = len(results)
+            if before_trial is not None:
+                before_trial(i, spec)
+            r = run_one(make_operator(), None, "fc", target, obstacle, seed=seed + i, config=config)
+            if r.status != "aborted":
+                results.append(r)
+    except ConsoleQuitError:
+        if results:
+            record_trials_as_demos(out, results, operator_name, overwrite=overwrite)
+        raise
+    return record_trials_as_demos(out, results, operator_name, overwrite=overwrite)

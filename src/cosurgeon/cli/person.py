@@ -1,0 +1,74 @@
+"""A person (or the simulated surgeon standing in for one) on a ``crtk:<ARM>`` robot, with the experimenter's
+console: what ``study run --participant N --robot crtk:<ARM>`` and ``demos record --robot crtk:<ARM>`` share.
+
+Thin: it builds the robot (:func:`cosurgeon.robots.registry.make_robot` with its scene source), the console
+(:class:`cosurgeon.trial.console.ExperimenterConsole` on the terminal's keys or a script) and the operator.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cosurgeon.operators.base import Operator
+from cosurgeon.operators.registry import DEVICES, device_operator, make_operator
+from cosurgeon.trial.console import ExperimenterConsole
+
+__all__ = ["PersonOnRobot", "cooked"]
+
+
+@dataclass(frozen=True)
+class PersonOnRobot:
+    """The robot, its scene source and the console's keys of a person's trials on a ``crtk:<ARM>`` robot."""
+
+    robot_spec: str
+    scene: str = "inferred"
+    confirm: bool = True
+    console_keys: Path | None = None
+
+    def robot_kwargs(self) -> dict[str, Any]:
+        """What :func:`cosurgeon.robots.registry.make_robot` gets besides the task: the scene source."""
+        if self.scene != "inferred":
+            return {"scene": "topic"}
+        from cosurgeon.robots.scene import InferredSceneConfig
+
+        return {"scene": "inferred", "scene_config": InferredSceneConfig(confirm_placement=self.confirm)}
+
+    def make_robot(self, target: str, obstacle: str, cfg: Any) -> Any:
+        """The trial's robot (``cfg``: the shared-control settings, for the control period and speed)."""
+        from cosurgeon.robots.registry import make_robot
+
+        return make_robot(self.robot_spec, target, obstacle, cfg.control_dt, cfg.max_speed, **self.robot_kwargs())
+
+    @contextlib.contextmanager
+    def console(self) -> Iterator[ExperimenterConsole]:
+        """The experimenter's console: on a console script (no display), or the terminal's keys (cbreak mode while
+        it is open) with the live display on stderr."""
+        from cosurgeon.trial.console import ScriptedKeys, TerminalKeys, read_console_script
+
+        if self.console_keys is not None:
+            yield ExperimenterConsole(ScriptedKeys(read_console_script(self.console_keys)))
+            return
+        from rich.console import Console
+
+        with TerminalKeys() as keys:
+            yield ExperimenterConsole(keys, Console(stderr=True))
+
+    def record(self, operator: str) -> dict[str, Any]:
+        """What a study database records about it."""
+        return {"robot": self.robot_spec, "scene": self.scene, "confirm_placement": self.confirm, "device": operator}
+
+    @staticmethod
+    def operator(spec: str) -> Operator:
+        """The operator a person drives with: an input device (:data:`DEVICES`), or ``simulated``, the simulated
+        surgeon standing in for a person in a rehearsal (or an input log, replayed)."""
+        return device_operator(spec) if spec in DEVICES else make_operator(spec)
+
+
+def cooked(keys: Any) -> contextlib.AbstractContextManager[Any]:
+    """The terminal in its normal mode for a form (the console's key reader paused), if the keys come from it."""
+    suspended = getattr(keys, "suspended", None)
+    return suspended() if callable(suspended) else contextlib.nullcontext()
