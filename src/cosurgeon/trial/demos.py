@@ -4,6 +4,7 @@ demonstrations on a robot (:func:`record_person_demos`)."""
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -102,13 +103,12 @@ def record_person_demos(
         ConsoleQuitError: raised by ``before_trial`` when the experimenter stops; the trials so far are written first.
     """
     from cosurgeon.data.demos import DemoFileError
-    from cosurgeon.study.protocol import TrialSpec
     from cosurgeon.trial.console import ConsoleQuitError
 
     out = Path(out)
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise DemoFileError(f"{out} already exists and is not empty; choose another directory")
-    spec = TrialSpec(block=0, phase="demo", mode="fc", target=target, obstacle=obstacle)
+    spec = _DemoSpec(target, obstacle)
     results: list[TrialResult] = []
     try:
         while len(results) < n:
@@ -123,3 +123,13 @@ def record_person_demos(
             record_trials_as_demos(out, results, operator_name, overwrite=overwrite)
         raise
     return record_trials_as_demos(out, results, operator_name, overwrite=overwrite)
+
+
+@dataclass(frozen=True)
+class _DemoSpec:
+    """What the console announces before a demonstration (a trial slot's fields)."""
+
+    target: str
+    obstacle: str
+    mode: str = "fc"
+    phase: str = "demo"
