@@ -754,6 +754,13 @@ class CRTKRobot:
         if not st.ready:
             raise RobotFaultError(f"/{self.arm} is {st.describe()}: enable and home it before a move_cp")
         limit = self.config.move_timeout if timeout is None else timeout
+        # ROS 1 drops what a publisher sends before its subscriber has connected: a fresh client that finds the arm
+        # already homed gets here within milliseconds of advertising move_cp.
+        self._wait(
+            lambda: self._pub_move.get_num_connections() > 0,
+            self.config.connect_timeout,
+            f"/{self.arm} does not subscribe to {self.topics['move_cp']}: check the dVRK console (or serve-sim)",
+        )
         msg = self._cp_msg(p, tip_down_rotation(float(pose.yaw)))
         sent = time.perf_counter()
         self._pub_move.publish(msg)
