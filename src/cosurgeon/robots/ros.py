@@ -48,6 +48,7 @@ __all__ = [
     "RosMissingError",
     "RosTimeoutError",
     "ensure_crtk_msgs",
+    "ensure_crtk_srv_module",
     "ensure_node",
     "import_rospy",
     "master_online",
@@ -114,7 +115,7 @@ def ros_modules() -> dict[str, Any]:
 
     Returns:
         ``{"rospy", "geometry_msgs", "sensor_msgs", "std_msgs", "crtk_msgs"}`` mapped to their ``.msg`` modules
-        (``rospy`` to rospy itself).
+        (``rospy`` to rospy itself), and ``"crtk_srv"`` to ``crtk_msgs.srv``.
 
     Raises:
         RosMissingError: ROS 1 or one of the standard message packages is not installed.
@@ -127,6 +128,7 @@ def ros_modules() -> dict[str, Any]:
         except ImportError:
             raise RosMissingError(f"the ROS message package {pkg} is missing; {_INSTALL_HINT}") from None
     mods["crtk_msgs"] = ensure_crtk_msgs_module()
+    mods["crtk_srv"] = ensure_crtk_srv_module()
     return mods
 
 
@@ -151,15 +153,16 @@ def _definitions_key(msg_files: list[Path], genpy_version: str) -> str:
 def ensure_crtk_msgs(cache: Path | None = None) -> Path:
     """Generate the Python classes of the vendored crtk_msgs (once), and return the directory that holds the package.
 
-    The classes go to ``<cache>/<hash>/crtk_msgs/msg/`` (the hash covers the ``.msg`` files and genpy's version, so a
-    changed definition regenerates). Generation writes to a temporary directory first and renames it into place, so
-    concurrent processes (pytest workers) never see half a package.
+    The classes go to ``<cache>/<hash>/crtk_msgs/msg/`` and the services to ``crtk_msgs/srv/`` (the hash covers the
+    ``.msg`` and ``.srv`` files and genpy's version, so a changed definition regenerates).
+    Generation writes to a temporary directory first and renames it into place, so concurrent processes (pytest
+    workers) never see half a package.
 
     Args:
         cache: the cache directory; default :func:`msg_cache_dir`.
 
     Raises:
-        RosMissingError: genpy (or std_msgs, for the Header definition) is not installed.
+        RosMissingError: genpy (or std_msgs and geometry_msgs, for their definitions) is not installed.
         CosurgeonError: genpy failed on a definition.
     """
     import_rospy()
@@ -167,39 +170,66 @@ def ensure_crtk_msgs(cache: Path | None = None) -> Path:
         genpy = importlib.import_module("genpy")
         generator = importlib.import_module("genpy.generator")
         initpy = importlib.import_module("genpy.generate_initpy")
-        std_msgs = importlib.import_module("std_msgs.msg")
+        for pkg in _DEPENDENCIES:
+            importlib.import_module(f"{pkg}.msg")
     except ImportError:
-        raise RosMissingError(f"generating crtk_msgs needs genpy and std_msgs; {_INSTALL_HINT}") from None
+        raise RosMissingError(f"generating crtk_msgs needs genpy, std_msgs, geometry_msgs; {_INSTALL_HINT}") from None
     msg_files = sorted(CRTK_MSG_DIR.glob("*.msg"))
+    srv_files = sorted((CRTK_MSG_DIR / "srv").glob("*.srv"))
     version = str(getattr(genpy, "__version__", "")) or _genpy_dist_version()
-    root = (cache or msg_cache_dir()) / _definitions_key(msg_files, version)
-    if (root / "crtk_msgs" / "msg" / "__init__.py").is_file():
+    root = (cache or msg_cache_dir()) / _definitions_key([*msg_files, *srv_files], version)
+    if _generated(root):
         return root
     root.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".gen-", dir=root.parent))
     try:
-        # genpy resolves std_msgs/Header through .msg files on the search path; Debian ships only the generated
-        # Python, so write the definition that the installed class carries.
-        std_dir = tmp / "_search" / "std_msgs"
-        std_dir.mkdir(parents=True)
-        (std_dir / "Header.msg").write_text(std_msgs.Header._full_text)
+        # genpy resolves std_msgs/Header and geometry_msgs/* through .msg files on the search path; Debian ships only
+        # the generated Python, so write the definitions that the installed classes carry.
+        search: dict[str, list[str]] = {"crtk_msgs": [str(CRTK_MSG_DIR)]}
+        for pkg, names in _DEPENDENCIES.items():
+            d = tmp / "_search" / pkg
+            d.mkdir(parents=True)
+            mod = importlib.import_module(f"{pkg}.msg")
+            for name in names:
+                (d / f"{name}.msg").write_text(_own_definition(getattr(mod, name)._full_text))
+            search[pkg] = [str(d)]
         out = tmp / "crtk_msgs" / "msg"
-        search = {"crtk_msgs": [str(CRTK_MSG_DIR)], "std_msgs": [str(std_dir)]}
         rc = generator.MsgGenerator().generate_messages("crtk_msgs", [str(f) for f in msg_files], str(out), search)
         if rc != 0:
             raise CosurgeonError(f"genpy could not generate crtk_msgs from {CRTK_MSG_DIR} (see the message above)")
         initpy.write_modules(str(out))
+        srv_out = tmp / "crtk_msgs" / "srv"
+        rc = generator.SrvGenerator().generate_messages("crtk_msgs", [str(f) for f in srv_files], str(srv_out), search)
+        if rc != 0:
+            raise CosurgeonError(f"genpy could not generate the crtk_msgs services from {CRTK_MSG_DIR / 'srv'}")
+        initpy.write_modules(str(srv_out))
         (tmp / "crtk_msgs" / "__init__.py").write_text("")
         shutil.rmtree(tmp / "_search")
         try:
             tmp.rename(root)
         except OSError:
-            if not (root / "crtk_msgs" / "msg" / "__init__.py").is_file():  # not another process that won the race
+            if not _generated(root):  # not another process that won the race
                 raise
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return root
+
+
+#: The standard messages the vendored definitions use, whose ``.msg`` text genpy needs on its search path.
+_DEPENDENCIES: dict[str, tuple[str, ...]] = {
+    "std_msgs": ("Header",),
+    "geometry_msgs": ("Point", "Pose", "Quaternion", "Vector3"),
+}
+
+
+def _own_definition(full_text: str) -> str:
+    """A message's own definition: its class's ``_full_text`` without the dependencies genpy appends."""
+    return full_text.split("\n" + "=" * 80 + "\n")[0]
+
+
+def _generated(root: Path) -> bool:
+    return all((root / "crtk_msgs" / sub / "__init__.py").is_file() for sub in ("msg", "srv"))
 
 
 def _genpy_dist_version() -> str:
@@ -226,6 +256,12 @@ def ensure_crtk_msgs_module() -> ModuleType:
         if root not in sys.path:
             sys.path.insert(0, root)
         return importlib.import_module("crtk_msgs.msg")
+
+
+def ensure_crtk_srv_module() -> ModuleType:
+    """``crtk_msgs.srv`` (``QueryForwardKinematics``, ``QueryInverseKinematics``), generated if needed and imported."""
+    ensure_crtk_msgs_module()
+    return importlib.import_module("crtk_msgs.srv")
 
 
 # ---------------------------------------------------------------------------------------------------- the master

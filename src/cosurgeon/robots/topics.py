@@ -7,7 +7,15 @@ import re
 
 from cosurgeon.errors import ConfigError
 
-__all__ = ["arm_topics", "console_topics", "default_console", "default_pedals", "mtm_topics", "parse_robot_spec"]
+__all__ = [
+    "arm_services",
+    "arm_topics",
+    "console_topics",
+    "default_console",
+    "default_pedals",
+    "mtm_topics",
+    "parse_robot_spec",
+]
 
 _ARM_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
 
@@ -43,6 +51,14 @@ def arm_topics(arm: str) -> dict[str, str]:
     return names
 
 
+def arm_services(arm: str) -> dict[str, str]:
+    """The service names of ``arm`` that dvrk_python's ``arm`` calls (``"PSM1"`` -> ``{"forward_kinematics":
+    "/PSM1/forward_kinematics", "inverse_kinematics": "/PSM1/inverse_kinematics"}``, of types
+    ``crtk_msgs/QueryForwardKinematics`` and ``crtk_msgs/QueryInverseKinematics``)."""
+    ns = "/" + arm.strip("/")
+    return {k: f"{ns}/{k}" for k in ("forward_kinematics", "inverse_kinematics")}
+
+
 def default_console(arm: str) -> str:
     """The dVRK console's namespace beside ``arm``: ``"PSM1"`` -> ``"/console"``, ``"lab/PSM1"`` ->
     ``"/lab/console"`` (a dVRK system started under a ROS namespace puts its console there too)."""
@@ -69,30 +85,22 @@ def console_topics(console: str = "/console") -> dict[str, str]:
 def mtm_topics(mtm: str = "MTMR", pedals: str = "/footpedals") -> dict[str, str]:
     """Topic names of an MTM and the foot pedals (dVRK 2.x API: Arms/All, MTM, Console/Foot pedals).
 
-    Keys: ``operating_state``, ``state_command``, ``measured_cp``, ``setpoint_cp``, ``gripper/measured_js``,
-    ``use_gravity_compensation``, ``body/servo_cf``, ``body/set_cf_orientation_absolute``, ``hold``, ``free``,
-    ``lock_orientation``, ``unlock_orientation``, ``orientation_locked``, ``error``, ``warning``, ``status``; the pedals
+    Keys: every topic of :data:`~cosurgeon.robots.wire.MTM_TOPICS` (what dvrk_python's ``mtm`` creates: ``measured_js``,
+    ``measured_cp``, ``gripper/measured_js``, ``servo_jp``, ``use_gravity_compensation``, ``lock_orientation``...),
+    ``orientation_locked``, ``error``, ``warning``, ``status``; the pedals
     ``clutch``, ``camera``, ``coag``; and cosurgeon's ``pause`` (under ``<mtm>/cosurgeon/``).
 
     Args:
         mtm: the MTM's namespace (``MTMR``, ``MTML``).
         pedals: the foot pedals' namespace (the dVRK's is ``/footpedals``).
     """
+    from cosurgeon.robots.wire import MTM_TOPICS
+
     ns = "/" + mtm.strip("/")
     fp = "/" + pedals.strip("/")
     own = (
-        "operating_state",
         "state_command",
-        "measured_cp",
-        "setpoint_cp",
-        "gripper/measured_js",
-        "use_gravity_compensation",
-        "body/servo_cf",
-        "body/set_cf_orientation_absolute",
-        "hold",
-        "free",
-        "lock_orientation",
-        "unlock_orientation",
+        *(k for k, _, _ in MTM_TOPICS),
         "orientation_locked",
         "error",
         "warning",

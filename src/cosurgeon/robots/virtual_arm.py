@@ -260,6 +260,13 @@ class VirtualPSM:
         out: NDArray[np.float64] = self._base @ local
         return out
 
+    def to_local(self, position: ArrayLike, rotation: ArrayLike) -> NDArray[np.float64]:
+        """A pose in the base frame, position (3,) [m] and rotation (3, 3) -> the RCM frame (4, 4)."""
+        p, r = self._local_goal(position, rotation)
+        t = np.eye(4)
+        t[:3, :3], t[:3, 3] = r, p
+        return t
+
     def jacobians(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Spatial and body jacobians (6, 6) at the measured joints (:func:`psm_jacobians`)."""
         return psm_jacobians(self.measured_jp())

@@ -56,13 +56,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from cosurgeon.errors import ConfigError, CosurgeonError
+from cosurgeon.errors import ConfigError, CosurgeonError, UnreachableError
 from cosurgeon.robots.clock import RateLoop
 from cosurgeon.robots.crtk import SCENE_VERSION
 from cosurgeon.robots.frames import Registration
 from cosurgeon.robots.lifecycle import ArmStatus, arm_display_name
-from cosurgeon.robots.topics import arm_topics, console_topics, default_console, parse_robot_spec
+from cosurgeon.robots.topics import arm_services, arm_topics, console_topics, default_console, parse_robot_spec
 from cosurgeon.robots.virtual_arm import VirtualArmConfig, VirtualPSM
+from cosurgeon.robots.virtual_arm import _tip_down_yaw as tip_down_yaw
 from cosurgeon.robots.virtual_console import ConsoleTeleop, HandSample, Pedals, SimulatedMTM, scripted_hand, stamp_now
 from cosurgeon.robots.wire import (
     ARM_EXTRA_TOPICS,
@@ -74,7 +75,7 @@ from cosurgeon.robots.wire import (
     operating_state_type_of_version,
     pose_of,
 )
-from cosurgeon.sim.psm import JOINT_NAMES
+from cosurgeon.sim.psm import JOINT_NAMES, forward_kinematics, inverse_kinematics, inverse_kinematics_tip_down
 from cosurgeon.sim.scene import SceneLayout
 
 __all__ = ["HandSample", "ServerStats", "SimulatedMTM", "VirtualDVRK", "scripted_hand"]
@@ -323,6 +324,45 @@ class VirtualDVRK:
                 self._msgs.extend(self.psm.servo_jp(list(msg.position), now, relative=relative))
             else:
                 self._msgs.extend(self.psm.move_jp(list(msg.position), now, relative=relative))
+
+    def _on_forward_kinematics(self, req: Any) -> Any:
+        """``forward_kinematics``: the DH model's tip pose of ``jp`` (6,), in the base frame (``measured_cp``'s)."""
+        res = self._fk_response()
+        jp = list(req.jp)
+        if len(jp) != 6 or not all(math.isfinite(v) for v in jp):
+            res.result = False
+            res.message = f"{self.name}: forward_kinematics needs 6 finite joint values, got {len(jp)}"
+            return res
+        t = self.psm.to_base(forward_kinematics(jp))
+        res.cp = fill_pose(self._pose_stamped(), t[:3, 3], t[:3, :3]).pose
+        res.result = True
+        return res
+
+    def _on_inverse_kinematics(self, req: Any) -> Any:
+        """``inverse_kinematics``: the joints (6,) of a base-frame pose ``cp``, the solution nearest ``jp`` (the
+        measured joints when ``jp`` is empty); ``result`` False with a message when unreachable."""
+        res = self._ik_response()
+        pose = self._finite_pose(self._pose_stamped(pose=req.cp))
+        ref = list(req.jp)
+        if pose is None or not (len(ref) in (0, 6) and all(math.isfinite(v) for v in ref)):
+            res.result = False
+            res.message = f"{self.name}: inverse_kinematics needs a finite pose and 0 or 6 finite reference joints"
+            return res
+        with self._lock:
+            q_ref = ref or [float(v) for v in self.psm.measured_jp()]
+            local = self.psm.to_local(pose[0], pose[1])
+        p, r = local[:3, 3], local[:3, :3]
+        try:
+            yaw = tip_down_yaw(r)
+            if yaw is not None:
+                q = inverse_kinematics_tip_down((float(p[0]), float(p[1]), float(p[2])), yaw, q_ref)
+            else:
+                q = [float(v) for v in inverse_kinematics(p, r, q_ref)]
+        except UnreachableError as exc:
+            res.result, res.message = False, f"{self.name}: unable to solve inverse kinematics ({exc})"
+            return res
+        res.jp, res.result = q, True
+        return res
 
     def _on_state_command(self, msg: Any) -> None:
         self._arm(self.psm.state_command, str(msg.string))
@@ -601,6 +641,13 @@ class VirtualDVRK:
             rospy.Subscriber(t["mute"], stdm.Float64, self._on_mute, queue_size=10),
             rospy.Subscriber(t["reset"], stdm.String, self._on_reset, queue_size=10),
         ]
+        srv, names = m["crtk_srv"], arm_services(self.arm)
+        self._fk_response, self._ik_response = srv.QueryForwardKinematicsResponse, srv.QueryInverseKinematicsResponse
+        self._pose_stamped = gm.PoseStamped
+        self._services = [
+            rospy.Service(names["forward_kinematics"], srv.QueryForwardKinematics, self._on_forward_kinematics),
+            rospy.Service(names["inverse_kinematics"], srv.QueryInverseKinematics, self._on_inverse_kinematics),
+        ]
         if self._mtm_name:
             self.mtm = SimulatedMTM(
                 self._mtm_name,
@@ -700,7 +747,9 @@ class VirtualDVRK:
             s.unregister()
         for p in getattr(self, "_pub", {}).values():
             p.unregister()
-        self._subs, self._pub = [], {}
+        for v in getattr(self, "_services", ()):
+            v.shutdown()
+        self._subs, self._pub, self._services = [], {}, []
         if self.mtm is not None:
             self.mtm.close()
             self.mtm = None

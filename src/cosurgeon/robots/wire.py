@@ -28,6 +28,7 @@ __all__ = [
     "CONSOLE_TOPICS",
     "CP_TYPES",
     "DVRK_VERSIONS",
+    "MTM_TOPICS",
     "PSM_TOPICS",
     "CpType",
     "cp_type_of_version",
@@ -204,6 +205,16 @@ PSM_TOPICS: tuple[tuple[str, str, str], ...] = (
     ("jaw/move_jp", "sensor_msgs/JointState", "sub"),
     ("jaw/servo_jf", "sensor_msgs/JointState", "sub"),
     ("emulate_tool_present", "std_msgs/Bool", "sub"),
+)
+#: The topics that dvrk_python's ``dvrk.mtm(ral, 'MTMR')`` creates (``dvrk/arm.py`` and ``dvrk/mtm.py``), seen from the
+#: MTM, as :data:`PSM_TOPICS`: the arm's (those of the PSM without the jaw and ``emulate_tool_present``), the gripper,
+#: the orientation lock and the impedance gains.
+MTM_TOPICS: tuple[tuple[str, str, str], ...] = (
+    *(t for t in PSM_TOPICS if not t[0].startswith("jaw/") and t[0] != "emulate_tool_present"),
+    ("gripper/measured_js", "sensor_msgs/JointState", "pub"),
+    ("lock_orientation", "geometry_msgs/Quaternion", "sub"),
+    ("unlock_orientation", "std_msgs/Empty", "sub"),
+    ("servo_ci", "crtk_msgs/CartesianImpedance", "sub"),
 )
 #: What every dVRK arm also publishes (sawIntuitiveResearchKit wiki "API 2.x", Arms/All): its messages, the last
 #: trajectory's outcome and its own state names.
