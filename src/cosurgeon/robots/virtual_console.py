@@ -34,11 +34,14 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from cosurgeon.errors import CosurgeonError
 from cosurgeon.robots.lifecycle import ArmStateMachine, ArmStatus, arm_display_name, not_ready_warning
 from cosurgeon.robots.topics import mtm_topics, parse_robot_spec
-from cosurgeon.robots.wire import fill_pose
+from cosurgeon.robots.wire import MTM_TOPICS, fill_jacobian, fill_joint_state, fill_pose, pose_of
 
 __all__ = [
+    "MTM_JOINT_NAMES",
+    "MTM_REST_JOINTS",
     "ConsoleTeleop",
     "HandSample",
     "MTMModel",
@@ -51,6 +54,19 @@ __all__ = [
 ]
 
 Message = tuple[str, str]
+#: The MTM's joints (dVRK MTM: 7 DOF, the gripper apart).
+MTM_JOINT_NAMES: tuple[str, ...] = (
+    "outer_yaw",
+    "shoulder_pitch",
+    "elbow_pitch",
+    "wrist_platform",
+    "wrist_pitch",
+    "wrist_yaw",
+    "wrist_roll",
+)
+#: Where the virtual MTM's joints rest until ``servo_jp``/``move_jp`` move them [rad] (there is no MTM kinematic model:
+#: the joints and the tip pose are independent).
+MTM_REST_JOINTS: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 class HandSample(NamedTuple):
@@ -131,6 +147,9 @@ class MTMModel:
         self.effort_mode = False
         self.following = False  # the console's teleoperation drives it (frees it)
         self.locked_yaw: float | None = None
+        self.joints = np.array(MTM_REST_JOINTS, dtype=np.float64)
+        self.ratio = 1.0
+        self.cf_orientation_absolute = False
         self._last_warn = -math.inf
         self._dropped = 0
 
@@ -226,6 +245,30 @@ class MTMModel:
         if not out and self.machine.ready:
             self._change(lambda: setattr(self, "effort_mode", False))
         return out
+
+    def move_joints(self, q: list[float], command: str, relative: bool = False) -> list[Message]:
+        """``servo_jp``/``move_jp`` (``servo_jr``/``move_jr`` with ``relative``): the joints (7,) go there and the MTM
+        holds (a position command); refused before homing, ignored with a warning unless 7 finite values."""
+        out = self._not_ready(command)
+        if out or not self.machine.ready:
+            return out
+        if len(q) != len(MTM_JOINT_NAMES) or not all(math.isfinite(v) for v in q):
+            return [("warning", f"{self.name}: {command} needs {len(MTM_JOINT_NAMES)} finite joint values")]
+        goal = np.asarray(q, dtype=np.float64)
+        self.joints = self.joints + goal if relative else goal
+        self._change(lambda: setattr(self, "effort_mode", False))
+        return []
+
+    def move_pose(self, position: NDArray[np.float64], yaw: float, command: str) -> list[Message]:
+        """``servo_cp``/``move_cp``: the MTM holds at ``position`` (3,) [m] and ``yaw`` [rad]; refused before homing."""
+        out = self._not_ready(command)
+        if out or not self.machine.ready or not (np.all(np.isfinite(position)) and math.isfinite(yaw)):
+            return out
+        self._change(lambda: setattr(self, "effort_mode", False))
+        self._rigid = _Rigid(np.asarray(position, dtype=np.float64).copy(), float(yaw))
+        if self.freed:  # the console's teleoperation still drives it: from here
+            self._rigid.hand_at_free = self.hand(self.now())
+        return []
 
     def set_following(self, on: bool) -> None:
         """The console's teleoperation follows (frees the MTM) or stops."""
@@ -351,30 +394,73 @@ class SimulatedMTM:
         self._last_locked: bool | None = None
         self._stamps: list[Any] = []
         self.pedals = Pedals()
+        types = {
+            "cp": self._cp_cls,
+            "operating_state": self._op_cls,
+            "crtk_msgs/StringStamped": crtk.StringStamped,
+            "crtk_msgs/CartesianImpedance": crtk.CartesianImpedance,
+            "sensor_msgs/JointState": sm.JointState,
+            "geometry_msgs/TwistStamped": gm.TwistStamped,
+            "geometry_msgs/WrenchStamped": gm.WrenchStamped,
+            "geometry_msgs/Quaternion": gm.Quaternion,
+            "std_msgs/Empty": stdm.Empty,
+            "std_msgs/Bool": stdm.Bool,
+            "std_msgs/Float64": stdm.Float64,
+            "std_msgs/Float64MultiArray": stdm.Float64MultiArray,
+        }
+        self._js_cls, self._twist_cls, self._wrench_cls = sm.JointState, gm.TwistStamped, gm.WrenchStamped
+        self._array_cls, self._dim_cls, self._float_cls = stdm.Float64MultiArray, stdm.MultiArrayDimension, stdm.Float64
+        fast = {"measured_cp", "setpoint_cp", "measured_js", "setpoint_js", "gripper/measured_js"}
         pub = rospy.Publisher
         self._pub = {
-            "operating_state": pub(t["operating_state"], self._op_cls, queue_size=10, latch=True),
-            "measured_cp": pub(t["measured_cp"], self._cp_cls, queue_size=1, tcp_nodelay=True),
-            "setpoint_cp": pub(t["setpoint_cp"], self._cp_cls, queue_size=1),
-            "gripper/measured_js": pub(t["gripper/measured_js"], sm.JointState, queue_size=1, tcp_nodelay=True),
-            "orientation_locked": pub(t["orientation_locked"], stdm.Bool, queue_size=5, latch=True),
-            **{k: pub(t[k], stdm.String, queue_size=50) for k in ("error", "warning", "status")},
-            # Pedals are events (published on change, as the dVRK does); latched so a late subscriber gets the state.
-            **{k: pub(t[k], sm.Joy, queue_size=5, latch=True) for k in ("clutch", "camera", "coag")},
+            name: pub(t[name], types[kind], queue_size=1 if name in fast else 10, tcp_nodelay=name in fast)
+            for name, kind, direction in MTM_TOPICS
+            if direction == "pub" and name not in ("operating_state", "trajectory_j/ratio")
+        }
+        self._pub.update(
+            {
+                "operating_state": pub(t["operating_state"], self._op_cls, queue_size=10, latch=True),
+                "trajectory_j/ratio": pub(t["trajectory_j/ratio"], stdm.Float64, queue_size=5, latch=True),
+                "orientation_locked": pub(t["orientation_locked"], stdm.Bool, queue_size=5, latch=True),
+                **{k: pub(t[k], stdm.String, queue_size=50) for k in ("error", "warning", "status")},
+                # Pedals are events (published on change, as the dVRK does); latched so a late subscriber gets them.
+                **{k: pub(t[k], sm.Joy, queue_size=5, latch=True) for k in ("clutch", "camera", "coag")},
+            }
+        )
+        md = self.model
+
+        def joints(command: str, relative: bool = False) -> Callable[[Any], None]:
+            return lambda msg: self._do(md.move_joints, list(msg.position), command, relative)
+
+        handlers: dict[str, Callable[[Any], None]] = {
+            "state_command": lambda msg: self._do(md.state_command, str(msg.string)),
+            "use_gravity_compensation": lambda msg: self._do(md.use_gravity_compensation, msg.data),
+            "body/servo_cf": lambda msg: self._do(md.effort, "body_servo_cf"),
+            "spatial/servo_cf": lambda msg: self._do(md.effort, "spatial_servo_cf"),
+            "servo_jf": lambda msg: self._do(md.effort, "servo_jf"),
+            "servo_ci": lambda msg: self._do(md.effort, "servo_ci"),
+            "body/set_cf_orientation_absolute": lambda msg: setattr(md, "cf_orientation_absolute", bool(msg.data)),
+            "free": lambda msg: self._do(md.effort, "free"),
+            "hold": lambda msg: self._do(md.hold),
+            "lock_orientation": self._on_lock,
+            "unlock_orientation": lambda msg: self._do(md.lock_orientation, None),
+            "servo_jp": joints("servo_jp"),
+            "move_jp": joints("move_jp"),
+            "servo_jr": joints("servo_jr", relative=True),
+            "move_jr": joints("move_jr", relative=True),
+            "servo_cp": lambda msg: self._on_cp(msg, "servo_cp"),
+            "move_cp": lambda msg: self._on_cp(msg, "move_cp"),
+            "trajectory_j/set_ratio": self._on_ratio,
         }
         sub = rospy.Subscriber
-        md = self.model
         self._subs = [
-            sub(t["state_command"], crtk.StringStamped, lambda msg: self._do(md.state_command, str(msg.string))),
-            sub(t["use_gravity_compensation"], stdm.Bool, lambda msg: self._do(md.use_gravity_compensation, msg.data)),
-            sub(t["body/servo_cf"], gm.WrenchStamped, lambda msg: self._do(md.effort, "body_servo_cf")),
-            sub(t["body/set_cf_orientation_absolute"], stdm.Bool, lambda msg: None),
-            sub(t["free"], stdm.Empty, lambda msg: self._do(md.effort, "free")),
-            sub(t["hold"], stdm.Empty, lambda msg: self._do(md.hold)),
-            sub(t["lock_orientation"], gm.Quaternion, self._on_lock),
-            sub(t["unlock_orientation"], stdm.Empty, lambda msg: self._do(md.lock_orientation, None)),
-            sub(t["pause"], stdm.Bool, self._on_pause, queue_size=5),
+            sub(t[name], types[kind], handlers[name], queue_size=10)
+            for name, kind, direction in (("state_command", "crtk_msgs/StringStamped", "sub"), *MTM_TOPICS)
+            if direction == "sub"
         ]
+        self._subs.append(sub(t["pause"], stdm.Bool, self._on_pause, queue_size=5))
+        self._last_ratio: float | None = None
+        self._last_cv: tuple[float, NDArray[np.float64], float] | None = None
         self.paused = False
 
     def _do(self, fn: Callable[..., Any], *args: Any) -> None:
@@ -385,6 +471,21 @@ class SimulatedMTM:
 
     def _on_lock(self, msg: Any) -> None:
         self._do(self.model.lock_orientation, yaw_of_quaternion(msg.x, msg.y, msg.z, msg.w))
+
+    def _on_cp(self, msg: Any, command: str) -> None:
+        try:
+            p, r = pose_of(msg)
+        except CosurgeonError:
+            return
+        self._do(self.model.move_pose, p, math.atan2(float(r[1, 0]), float(r[0, 0])), command)
+
+    def _on_ratio(self, msg: Any) -> None:
+        r = float(msg.data)
+        if math.isfinite(r) and 0.0 < r <= 1.0:
+            with self._lock:
+                self.model.ratio = r
+        else:
+            self._do(lambda: [("warning", f"{self.model.name}: trajectory_j/set_ratio must be in ]0, 1], got {r}")])
 
     def _on_pause(self, msg: Any) -> None:
         self.paused = bool(msg.data)
@@ -404,6 +505,11 @@ class SimulatedMTM:
             op = self._op_cls(state=status.state, is_homed=status.is_homed, is_busy=status.is_busy)
             op.header.stamp = stamp_now(self.rospy, self._stamps)
             self._pub["operating_state"].publish(op)
+        with self._lock:
+            ratio = self.model.ratio
+        if ratio != self._last_ratio:
+            self._last_ratio = ratio
+            self._pub["trajectory_j/ratio"].publish(self._float_cls(data=ratio))
         if locked != self._last_locked:
             self._last_locked = locked
             self._pub["orientation_locked"].publish(self._bool_cls(data=locked))
@@ -423,6 +529,12 @@ class SimulatedMTM:
             self._grip.header.stamp = stamp
             self._grip.position = [float(s.gripper)]
             self._pub["gripper/measured_js"].publish(self._grip)
+            with self._lock:
+                q = [float(v) for v in self.model.joints]
+            for k in ("measured_js", "setpoint_js"):
+                js = fill_joint_state(self._js_cls(), q, [0.0] * len(q), [0.0] * len(q), MTM_JOINT_NAMES)
+                js.header.stamp = stamp
+                self._pub[k].publish(js)
         if powered and machine.homed:
             with self._lock:
                 p, yaw = self.model.pose()
@@ -434,10 +546,32 @@ class SimulatedMTM:
                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
                 ]
             )
-            for k in ("measured_cp", "setpoint_cp"):
+            for k in ("measured_cp", "setpoint_cp", "local/measured_cp", "local/setpoint_cp"):
                 msg = fill_pose(self._cp_cls(), p, r)
                 msg.header.stamp = stamp
                 self._pub[k].publish(msg)
+            self._publish_rates(stamp, p, yaw)
+
+    def _publish_rates(self, stamp: Any, p: NDArray[np.float64], yaw: float) -> None:
+        """``measured_cv`` (the tip's motion since the last publish), zero wrenches (no force sensing), and jacobians
+        (6, 7) of zeros (the virtual MTM has no kinematic model)."""
+        t = stamp.to_sec()
+        tw = self._twist_cls()
+        tw.header.stamp = stamp
+        last = self._last_cv
+        if last is not None and t > last[0]:
+            dt = t - last[0]
+            v = (p - last[1]) / dt
+            tw.twist.linear.x, tw.twist.linear.y, tw.twist.linear.z = (float(x) for x in v)
+            tw.twist.angular.z = (yaw - last[2]) / dt
+        self._last_cv = (t, p.copy(), yaw)
+        self._pub["measured_cv"].publish(tw)
+        for k in ("spatial/measured_cf", "body/measured_cf"):
+            w = self._wrench_cls()
+            w.header.stamp = stamp
+            self._pub[k].publish(w)
+        for k in ("spatial/jacobian", "body/jacobian"):
+            self._pub[k].publish(fill_jacobian(self._array_cls(), self._dim_cls, np.zeros((6, len(MTM_JOINT_NAMES)))))
 
     def close(self) -> None:
         """Unregister the topics."""
