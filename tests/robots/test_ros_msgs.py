@@ -35,7 +35,13 @@ def test_generation_into_a_fresh_cache(tmp_path: Path) -> None:
     root = ros.ensure_crtk_msgs(tmp_path)
     msg_dir = root / "crtk_msgs" / "msg"
     names = sorted(p.name for p in msg_dir.glob("_*.py") if p.name != "__init__.py")
-    assert names == ["_OperatingState.py", "_StringStamped.py", "_operating_state.py"]
+    assert names == [
+        "_CartesianImpedance.py",
+        "_CartesianImpedanceHalfPlaneGains.py",
+        "_OperatingState.py",
+        "_StringStamped.py",
+        "_operating_state.py",
+    ]
     assert "from ._operating_state import *" in (msg_dir / "__init__.py").read_text()
     assert ros.ensure_crtk_msgs(tmp_path) == root  # cached: the second call generates nothing
     mod = _load(msg_dir / "_operating_state.py", "gen_operating_state")
