@@ -250,8 +250,14 @@ def main() -> int:
             table.setdefault(a, {})[f] = {c: summarise(rs) for c, rs in by_c.items()}
     record = {
         "command": "scripts/deployed-factors.py " + " ".join(sys.argv[1:]),
-        "config": {"agents": agents, "factors": factors, "conditions": conditions, "n_starts": args.n_starts,
-                   "seed": args.seed, "time_limit": args.time_limit},
+        "config": {
+            "agents": agents,
+            "factors": factors,
+            "conditions": conditions,
+            "n_starts": args.n_starts,
+            "seed": args.seed,
+            "time_limit": args.time_limit,
+        },
         "wall_s": round(wall, 1),
         "table": table,
     }
