@@ -53,7 +53,7 @@ def bench_ros_loopback(
         rates: client loop rates [Hz].
         seconds: measuring time per rate [s].
         spin: the loop's busy-wait before each deadline [s] (see :class:`RateLoop`).
-        enable: send ``enable`` first if the arm is not ``ENABLED``.
+        enable: send ``enable`` first if the arm is not ``ENABLED``, then ``home`` if it is not homed.
 
     Returns:
         ``{"arm", "rates": {"100": {...}, ...}, "measured_cp_hz"}`` where each rate has ``rtt_p50_ms``,
@@ -99,6 +99,7 @@ def bench_ros_loopback(
 
     def on_state(msg: Any) -> None:
         latest["state"] = msg.state
+        latest["homed"] = bool(getattr(msg, "is_homed", True))
 
     subs = [
         rospy.Subscriber(t["setpoint_cp"], gm.PoseStamped, on_setpoint, queue_size=50, tcp_nodelay=True),
@@ -108,10 +109,14 @@ def bench_ros_loopback(
     pub = rospy.Publisher(t["servo_cp"], gm.PoseStamped, queue_size=1, tcp_nodelay=True)
     pub_state = rospy.Publisher(t["state_command"], crtk.StringStamped, queue_size=1, latch=True)
     try:
-        _wait(lambda: "meas" in latest and "state" in latest and pub.get_num_connections() > 0, 5.0, arm, ros)
+        _wait(lambda: "state" in latest and pub.get_num_connections() > 0, 5.0, arm, ros)
         if latest["state"] != "ENABLED" and enable:
             pub_state.publish(crtk.StringStamped(string="enable"))
             _wait(lambda: latest.get("state") == "ENABLED", 5.0, arm, ros)
+        if not latest.get("homed", True) and enable:  # a dVRK 2.x arm streams nothing until it is homed
+            pub_state.publish(crtk.StringStamped(string="home"))
+            _wait(lambda: bool(latest.get("homed")), 30.0, arm, ros)
+        _wait(lambda: "meas" in latest, 5.0, arm, ros)
         meas = latest["meas"]
         p0 = meas.pose.position
         base = (p0.x, p0.y, p0.z)
