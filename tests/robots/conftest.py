@@ -18,7 +18,7 @@ import subprocess
 import sys
 import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +28,27 @@ import pytest
 from cosurgeon.robots import ros
 
 REPO = Path(__file__).resolve().parents[2]
+
+
+def _load_prctl() -> Callable[..., int] | None:
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl  # type: ignore[no-any-return]
+    except (OSError, AttributeError):
+        return None
+
+
+_PRCTL = _load_prctl()  # looked up here, in the parent: the child between fork and exec must not import or load
+
+
+def _die_with_parent() -> None:
+    """In a child before ``exec``: on Linux, ask for SIGTERM when the test process dies (a killed pytest leaves no
+    roscore or serve-sim behind; they run in their own session, so a signal to pytest's group does not reach them)."""
+    if _PRCTL is not None:
+        _PRCTL(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
 
 
 def ros_installed() -> bool:
@@ -108,7 +129,12 @@ def start_roscore(home: Path) -> Roscore:
     )
     log = open(home / f"roscore-{port}.log", "wb")  # noqa: SIM115  (kept open for the process's life)
     proc = subprocess.Popen(
-        ["roscore", "-p", str(port)], env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+        ["roscore", "-p", str(port)],
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+        preexec_fn=_die_with_parent,
     )
     core = Roscore(uri, proc, env)
     end = time.monotonic() + 10.0
@@ -189,7 +215,8 @@ def start_server(env: dict[str, str], *args: str, mtm: bool = True, wait: float 
         cmd += ["--mtm", "--mtm-arm", mtm_arm, "--pedals", pedals]
     log = Path(env.get("ROS_HOME", "/tmp")) / f"serve-sim-{ns}.log"
     with open(log, "wb") as out:
-        proc = subprocess.Popen(cmd, env=env, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(cmd, env=env, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+                                preexec_fn=_die_with_parent)  # fmt: skip
     server = Server(arm, mtm_arm, pedals, proc, log)
     end = time.monotonic() + wait
     import xmlrpc.client

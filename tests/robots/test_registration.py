@@ -48,10 +48,17 @@ def test_a_random_rigid_transform_is_recovered(r: np.ndarray, t: np.ndarray, n: 
     noise = np.random.default_rng(seed).normal(0.0, 1e-4, (n, 3))
     fit = fit_registration(task, _touch(truth, task) + noise)
     assert fit.rms < 4e-4
-    probe = np.array([[0.1, 0.07, 0.0], [-0.1, -0.07, 0.09], [0.0, 0.0, 0.05]])
-    base = _touch(truth, probe)
-    mapped = base @ fit.registration.matrix.T + np.asarray(fit.registration.translation)
-    assert np.max(np.linalg.norm(mapped - probe, axis=1)) < 1.5e-3
+
+    def error(points: np.ndarray) -> float:  # the fitted frame's error at task-frame points [m]
+        mapped = _touch(truth, points) @ fit.registration.matrix.T + np.asarray(fit.registration.translation)
+        return float(np.max(np.linalg.norm(mapped - points, axis=1)))
+
+    # On the board, any N >= 4 does. The peg tops all lie in one plane and the first pegs in a strip 38 mm wide, so the
+    # tilt about the board's long axis is weakly determined by few points: 9 cm above the board, 4 points gave up to
+    # 1.7 mm in 3000 simulated registrations, 6 (the default) up to 0.92 mm (docs/dvrk.md).
+    assert error(np.array([[0.08, 0.04, 0.02], [-0.08, -0.04, 0.02], [0.0, 0.0, 0.02]])) < 1.0e-3
+    if n >= 6:
+        assert error(np.array([[0.1, 0.07, 0.0], [-0.1, -0.07, 0.09], [0.0, 0.0, 0.05]])) < 1.5e-3
 
 
 def test_the_rotation_is_proper_never_a_reflection() -> None:
