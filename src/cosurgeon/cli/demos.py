@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from cosurgeon.cli.common import OBSTACLES, TARGETS, emit_json
+from cosurgeon.cli.person import person_on_robot_options
 
 
 @click.group()
@@ -91,32 +92,7 @@ def demos() -> None:
     default=None,
     help="With a crtk robot: the person's input device, or 'simulated' (the simulated surgeon, for a rehearsal).",
 )
-@click.option(
-    "--scene",
-    type=click.Choice(["inferred", "topic"]),
-    default="inferred",
-    show_default=True,
-    help="With a crtk robot: the block's state inferred from the board and the jaw, or from a scene topic.",
-)
-@click.option(
-    "--confirm-placement/--auto-placement",
-    default=True,
-    show_default=True,
-    help="With a crtk robot and the inferred scene: a placement counts once the experimenter confirms it (key y).",
-)
-@click.option(
-    "--console-keys",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="With a crtk robot: the console reads this script ('WHEN KEY' lines) instead of the terminal's keys.",
-)
-@click.option(
-    "--registration",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="With a crtk robot: the arm's registration to the peg board (`cosurgeon dvrk register --out FILE`); a real "
-    "arm needs it.",
-)
+@person_on_robot_options
 @click.option(
     "--time-limit", type=click.FloatRange(min=1.0), default=300.0, show_default=True, help="With a crtk robot [s]."
 )

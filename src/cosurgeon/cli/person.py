@@ -8,16 +8,20 @@ Thin: it builds the robot (:func:`cosurgeon.robots.registry.make_robot` with its
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
+
+import click
 
 from cosurgeon.operators.base import Operator
 from cosurgeon.operators.registry import DEVICES, device_operator, make_operator
 from cosurgeon.trial.console import ExperimenterConsole
 
-__all__ = ["PersonOnRobot", "cooked"]
+__all__ = ["PersonOnRobot", "cooked", "person_on_robot_options"]
+
+F = TypeVar("F", bound=Callable[..., Any])
 
 
 @dataclass(frozen=True)
@@ -78,3 +82,39 @@ def cooked(keys: Any) -> contextlib.AbstractContextManager[Any]:
     """The terminal in its normal mode for a form (the console's key reader paused), if the keys come from it."""
     suspended = getattr(keys, "suspended", None)
     return suspended() if callable(suspended) else contextlib.nullcontext()
+
+
+def person_on_robot_options(f: F) -> F:
+    """Add what a person's trials on a ``crtk:<ARM>`` robot take (``study run --participant N``, ``demos record``):
+    ``--scene``, ``--confirm-placement/--auto-placement``, ``--console-keys`` and ``--registration``; the command
+    receives ``scene``, ``confirm_placement``, ``console_keys`` and ``registration``."""
+    f = click.option(
+        "--registration",
+        type=click.Path(dir_okay=False, path_type=Path),
+        default=None,
+        help="A person on a crtk robot: the arm's registration to the peg board (`cosurgeon dvrk register --out "
+        "FILE`); a real arm needs it.",
+    )(f)
+    f = click.option(
+        "--console-keys",
+        type=click.Path(dir_okay=False, path_type=Path),
+        default=None,
+        help="A person on a crtk robot: the experimenter's console reads this script ('WHEN KEY' lines: a time [s], "
+        "start or pending) instead of the terminal's keys (rehearsals, tests).",
+    )(f)
+    f = click.option(
+        "--confirm-placement/--auto-placement",
+        default=True,
+        show_default=True,
+        help="A person on a crtk robot with the inferred scene: a placement counts once the experimenter confirms it "
+        "(key y), or at once.",
+    )(f)
+    f = click.option(
+        "--scene",
+        type=click.Choice(["inferred", "topic"]),
+        default="inferred",
+        show_default=True,
+        help="A person on a crtk robot: the block's state inferred from the board and the jaw (no tracker), or from "
+        "a scene source on /<ARM>/cosurgeon/scene (a tracker, the virtual dVRK's physics).",
+    )(f)
+    return f

@@ -15,7 +15,7 @@ import click
 
 from cosurgeon.cli.backend_options import backend_from_options, backend_options
 from cosurgeon.cli.common import DEVICES, emit_json
-from cosurgeon.cli.person import PersonOnRobot, cooked
+from cosurgeon.cli.person import PersonOnRobot, cooked, person_on_robot_options
 from cosurgeon.errors import ConfigError, CosurgeonError
 from cosurgeon.operators.registry import device_operator
 
@@ -126,35 +126,7 @@ def study() -> None:
     help="'sim', or 'crtk:<ARM>' to run the trials on a dVRK over ROS (docs/dvrk.md): the simulated participants', "
     "or with --participant one person's, with the experimenter's console in this terminal.",
 )
-@click.option(
-    "--scene",
-    type=click.Choice(["inferred", "topic"]),
-    default="inferred",
-    show_default=True,
-    help="A person on a crtk robot: the block's state inferred from the board and the jaw (no tracker), or from a "
-    "scene source on /<ARM>/cosurgeon/scene (a tracker, the virtual dVRK's physics).",
-)
-@click.option(
-    "--confirm-placement/--auto-placement",
-    default=True,
-    show_default=True,
-    help="A person on a crtk robot with the inferred scene: a placement counts once the experimenter confirms it "
-    "(key y), or at once.",
-)
-@click.option(
-    "--console-keys",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="The experimenter's console reads this script ('WHEN KEY' lines: a time [s], start or pending) instead of "
-    "the terminal's keys (rehearsals, tests).",
-)
-@click.option(
-    "--registration",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="With a crtk robot: the arm's registration to the peg board (`cosurgeon dvrk register --out FILE`); a real "
-    "arm needs it.",
-)
+@person_on_robot_options
 @click.option(
     "--agent-alone/--no-agent-alone",
     default=True,
