@@ -9,6 +9,8 @@ A refactoring that must keep behaviour bit-identical runs this before and after 
 Each section hashes what a run produces (per-tick trial logs and metrics, the study's exported CSV, the demonstration
 arrays, the trained weights, the calibration's draws and posterior, the --help texts), never wall-clock times or
 provenance stamps. ``--only trials,help`` runs some sections. The whole run takes a few minutes on 2 cores.
+``scripts/fingerprints/ea134ec.json`` is the fingerprint of the model before the structure pass (its behavioural hashes
+still hold at that pass's end; a model revision changes them, by design).
 """
 
 from __future__ import annotations
