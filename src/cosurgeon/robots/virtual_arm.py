@@ -526,41 +526,19 @@ class VirtualPSM:
     def _advance_joints(self, q: NDArray[np.float64], close: bool, duration: float) -> list[Any]:
         """Physics with the joint setpoint ``q`` (6,) in the actuators.
 
-        ``PegTransferSim.advance`` drives the joints only through its tool-down Cartesian controller, so this is its
-        jaw, grasp, physics and event part with the joint setpoint instead of the inverse kinematics (the same steps,
-        on the simulator's own members). A joint-space step in the simulator (``PegTransferSim.advance_joints``)
-        would replace it.
+        ``PegTransferSim.advance`` drives the joints through its tool-down Cartesian controller; here the joint
+        setpoint goes to the actuators directly, and the rest of the step is the simulator's own
+        (:meth:`PegTransferSim.step_jaw_and_physics`).
         """
-        import mujoco
-
-        from cosurgeon.sim.events import Event
-
         sim = self.sim
-        m, d = sim.model, sim.data
+        d = sim.data
         qf = [float(v) for v in q]
         d.ctrl[:6] = qf
         sim.q_ref = qf
         t = forward_kinematics(qf)
         sim.tip_setpoint = t[:3, 3] + self._rcm
         sim.yaw_setpoint = math.atan2(float(t[1, 0]), float(t[0, 0]))
-        events: list[Any] = []
-        sim.jaw_closed = bool(close)
-        goal = sim._holding_angle() if (close and sim.grasped) else (0.0 if close else sim.jaw_open_angle)
-        step = sim.jaw_rate * duration
-        closing = close and not sim.grasped and sim.jaw_angle() > 0.02
-        sim.jaw_setpoint += max(-step, min(step, goal - sim.jaw_setpoint))
-        if closing and sim._tab_between_jaws():
-            sim._attach()
-            events.append(Event("grasp", sim.time))
-            sim.jaw_setpoint = max(sim.jaw_setpoint, sim._holding_angle())
-        elif not close and sim.grasped:
-            sim._detach()
-            events.append(Event("release", sim.time))
-        sim._set_jaw_ctrl(sim.jaw_setpoint)
-        mujoco.mj_step(m, d, nstep=max(1, round(duration / m.opt.timestep)))
-        mujoco.mj_kinematics(m, d)
-        events.extend(sim._contact_events())
-        events.extend(sim._block_events())
+        events: list[Any] = sim.step_jaw_and_physics(bool(close), duration)
         return events
 
     def _check_tracking(self, now: float) -> list[Message]:

@@ -400,7 +400,7 @@ class PegTransferSim:
         Returns:
             The events of this step, in order.
         """
-        m, d = self.model, self.data
+        d = self.data
         events: list[Event] = []
         # Plain floats: this runs every control tick and numpy's per-call overhead dominates on 3-vectors.
         if len(tip_target) != 3:
@@ -422,6 +422,15 @@ class PegTransferSim:
         except UnreachableError as exc:
             events.append(Event("workspace", self.time, {"reason": str(exc)}))
 
+        return self.step_jaw_and_physics(close_jaw, duration, events)
+
+    def step_jaw_and_physics(self, close_jaw: bool, duration: float, events: list[Event] | None = None) -> list[Event]:
+        """The part of a step after the arm's setpoint is set (by :meth:`advance`, or by a caller that servos the
+        joints itself, as the virtual dVRK does): slew the jaw, grasp or release, simulate ``duration`` [s], and
+        return ``events`` (default none yet) with the contacts and block events of the step appended.
+        """
+        m, d = self.model, self.data
+        events = [] if events is None else events
         # Jaw: slew towards open / closed; while holding, stop at the tab's thickness.
         self.jaw_closed = bool(close_jaw)
         goal = self._holding_angle() if (close_jaw and self.grasped) else (0.0 if close_jaw else self.jaw_open_angle)
