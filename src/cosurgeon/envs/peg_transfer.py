@@ -43,11 +43,15 @@ __all__ = [
     "STAGES",
     "START_OPTION_KEYS",
     "TARGETS",
+    "TARGET_CHOICES",
     "PegTransferEnv",
     "task_stage",
 ]
 
 TARGETS: tuple[str, ...] = ("close", "far")
+#: What ``PegTransferEnv(target=...)`` accepts: a target, or ``random`` (one drawn at every reset: the goal-conditioned
+#: agents' training env; the goal is in the observation).
+TARGET_CHOICES: tuple[str, ...] = (*TARGETS, "random")
 #: Where the obstacle stands each episode: ``fixed`` (the layout's pose, as in the paper) or ``random`` (the physical
 #: obstacle drawn from :data:`~cosurgeon.sim.scene.OBSTACLE_POSE_RANGE` at every reset).
 OBSTACLE_POSES: tuple[str, ...] = ("fixed", "random")
@@ -63,6 +67,7 @@ START_OPTION_KEYS: tuple[str, ...] = (
     "block_yaw",
     "grasped",
     "obstacle_pose",
+    "target",
 )
 
 
@@ -88,8 +93,8 @@ def _check_choices(
     target: str, obstacle: str, obs_version: int, obstacle_poses: str, render_mode: str | None, reward_type: str
 ) -> None:
     """One-line errors for the env's named choices (see :class:`PegTransferEnv`)."""
-    if target not in TARGETS:
-        raise ConfigError(f"unknown target {target!r}; use one of {', '.join(TARGETS)}")
+    if target not in TARGET_CHOICES:
+        raise ConfigError(f"unknown target {target!r}; use one of {', '.join(TARGET_CHOICES)}")
     if obstacle not in OBSTACLES:
         raise ConfigError(f"unknown obstacle {obstacle!r}; use one of {', '.join(OBSTACLES)}")
     if obs_version not in OBS_DIMS:
@@ -105,9 +110,20 @@ def _check_choices(
 
 
 def _check_rates(
-    layout: SceneLayout, control_dt: float, max_speed: float, max_yaw_rate: float, time_limit: float
+    layout: SceneLayout,
+    control_dt: float,
+    max_speed: float,
+    max_yaw_rate: float,
+    time_limit: float,
+    decision_ticks: int | None = None,
 ) -> None:
     """One-line errors for the env's rates: positive numbers, and a control period of whole physics steps."""
+    if decision_ticks is not None and (
+        isinstance(decision_ticks, bool) or not isinstance(decision_ticks, int) or decision_ticks < 1
+    ):
+        raise ConfigError(
+            f"decision_ticks must be None or a whole number >= 1 of control ticks, got {decision_ticks!r}"
+        )
     positive = {"control_dt": control_dt, "max_speed": max_speed, "max_yaw_rate": max_yaw_rate}
     for name, val in {**positive, "time_limit": time_limit}.items():
         if not (math.isfinite(val) and val > 0):
@@ -123,7 +139,8 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """Peg transfer with a simulated dVRK PSM.
 
     Args:
-        target: ``"close"`` (a neighbouring peg) or ``"far"`` (a peg in the other group).
+        target: ``"close"`` (a neighbouring peg), ``"far"`` (a peg in the other group) or ``"random"`` (one of the
+            two drawn at every reset, or given by the ``target`` reset option; :attr:`target` is then the episode's).
         obstacle: ``"none"``, ``"visual"`` (hides the close peg from the endoscope) or ``"physical"`` (across the
             path to the far peg).
         render_mode: ``None``, ``"rgb_array"`` (endoscope frames, headless via EGL/OSMesa) or ``"human"`` (MuJoCo
@@ -145,6 +162,15 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obstacle_poses: ``"fixed"`` or ``"random"`` (:data:`OBSTACLE_POSES`; ``random`` needs the physical obstacle).
         max_tracking_error: how far the arm's setpoint may lead the measured tip [m]; None (default): two steps'
             travel, ``2 * max_speed * control_dt`` (10 mm at 10 Hz, 2 mm at 50 Hz).
+        decision_ticks: None (default): one :meth:`step` is one control period, its action clipped per component
+            (the env the paper's agents were trained in). An integer ``k``: one :meth:`step` is ``k`` ticks of the
+            shared-control loop at ``control_dt``, the action held over them, each tick decoded by the loop's
+            :class:`~cosurgeon.task.ActionCodec` and bounded by its
+            :func:`~cosurgeon.task.safety.bound_command` (the translation's length capped, the yaw step capped, the
+            workspace box), exactly as the loop drives the simulated arm. ``control_dt=0.02, decision_ticks=5`` is
+            an agent deciding at 10 Hz inside the 50 Hz loop (:class:`~cosurgeon.envs.policy.HeldPolicy`): what
+            the agents are trained in and what they are deployed in are then the same sequence of simulator calls
+            (docs/learning.md, "One loop").
     """
 
     metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10}  # noqa: RUF012
@@ -170,11 +196,15 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obs_version: int = 1,
         obstacle_poses: str = "fixed",
         max_tracking_error: float | None = None,
+        decision_ticks: int | None = None,
     ) -> None:
         _check_choices(target, obstacle, obs_version, obstacle_poses, render_mode, reward_type)
         self.layout = layout or SceneLayout()
-        _check_rates(self.layout, control_dt, max_speed, max_yaw_rate, time_limit)
-        self.target = target
+        _check_rates(self.layout, control_dt, max_speed, max_yaw_rate, time_limit, decision_ticks)
+        #: The constructor's target choice (:data:`TARGET_CHOICES`); :attr:`target` is the current episode's.
+        self.target_choice = target
+        self.target = "far" if target == "random" else target
+        self.decision_ticks = decision_ticks
         self.obstacle = obstacle
         self.obs_version = int(obs_version)
         self.obstacle_poses = obstacle_poses
@@ -206,16 +236,18 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if not (self.sim.workspace.contains(self.start_low) and self.sim.workspace.contains(self.start_high)):
             raise ConfigError("the random start box must lie inside the workspace")
         self._workspace_box = (self.sim.workspace.low, self.sim.workspace.high)
-        self.goal_peg = self.layout.close_peg if target == "close" else self.layout.far_peg
-        self.goal_pos = self.sim.peg_top(self.goal_peg)
-        self.metadata = dict(self.metadata, render_fps=round(1.0 / self.control_dt))
+        self._set_target(self.target)
+        decision_dt = self.control_dt * (decision_ticks or 1)
+        self.metadata = dict(self.metadata, render_fps=round(1.0 / decision_dt))
+        if decision_ticks is not None:
+            from cosurgeon.task.safety import SafetyLimits
+
+            self._limits = SafetyLimits(self.codec.step_len, self.codec.yaw_step, self._workspace_box)
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(5,), dtype=np.float32)
         low, high = obs_bounds(self.obs_version)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self._obs_low, self._obs_high = low, high
-        self._goal_location = f"peg{self.goal_peg}"
-        self._goal_xyz = tuple(float(v) for v in self.goal_pos)
 
         self.width, self.height, self.camera = int(width), int(height), camera
         self._renderer: Any = None
@@ -246,6 +278,7 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise StartStateError(
                 f"unknown start-state option(s) {sorted(unknown)}; allowed: {', '.join(START_OPTION_KEYS)}"
             )
+        self._choose_target(opts.get("target"))
         self._place_obstacle(opts.get("obstacle_pose"))
         tip = opts.get("tip_pos")
         if tip is None:
@@ -280,13 +313,16 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def step(
         self, action: NDArray[np.float32] | Any
     ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
-        """Apply one normalised velocity command for ``control_dt`` seconds. See the module docstring."""
+        """Apply one normalised velocity command for ``control_dt`` seconds (``decision_ticks`` ticks of it with
+        ``decision_ticks``). See the module docstring."""
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (5,):
             raise InvalidActionError(f"action must have shape (5,) = [vx, vy, vz, yaw_rate, jaw], got {a.shape}")
         vals = a.tolist()
         if not all(math.isfinite(v) for v in vals):
             raise InvalidActionError(f"action contains NaN or inf: {vals}; the simulation state was not changed")
+        if self.decision_ticks is not None:
+            return self._loop_ticks(vals, self.decision_ticks)
         (dx, dy, dz), _, close_jaw = self.codec.decode(vals)
         sim = self.sim
         sp = sim.tip_setpoint
@@ -298,6 +334,47 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         wz = min(1.0, max(-1.0, vals[3]))
         yaw = min(math.pi, max(-math.pi, sim.yaw_setpoint + wz * self.max_yaw_rate * self.control_dt))
         return self.step_to(target, yaw, close_jaw)
+
+    def _loop_ticks(
+        self, vals: list[float], ticks: int
+    ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
+        """``ticks`` ticks of the shared-control loop with the action ``vals`` held (``decision_ticks``).
+
+        Each tick does what the loop does with an agent's command (:mod:`cosurgeon.trial.loop`, ``_send``): decode it
+        with the codec, bound it from the current setpoint with :func:`~cosurgeon.task.safety.bound_command`, log a
+        ``workspace`` event when the box clipped it, and drive the arm to the bounded pose for one tick. The episode
+        ends at the tick it succeeds (or fails, with ``terminate_on_failure``), as a trial does.
+        """
+        from cosurgeon.task.pose import TipPose
+        from cosurgeon.task.safety import bound_command
+
+        inc = self.codec.decode(vals)
+        dx = np.asarray(inc.dx, dtype=np.float64)
+        sim = self.sim
+        total = 0.0
+        events: list[dict[str, Any]] = []
+        failures: list[str] = []
+        for _ in range(ticks):
+            setpoint = TipPose(sim.tip_setpoint.copy(), float(sim.yaw_setpoint))
+            safe = bound_command(setpoint, dx, inc.dyaw, self._limits)
+            pre: list[Event] = []
+            if "workspace" in safe.limited:
+                target = [float(v) for v in setpoint.position + dx]
+                pre.append(Event("workspace", sim.time, {"target": target}))
+                self.events.extend(pre)
+            p = safe.pose.position
+            obs, reward, terminated, truncated, info = self.step_to(
+                (float(p[0]), float(p[1]), float(p[2])), float(safe.pose.yaw), inc.jaw_closed
+            )
+            total += float(reward)
+            events.extend({"kind": e.kind, "time": e.time, **e.detail} for e in pre)
+            events.extend(info["events"])
+            failures.extend(e.kind for e in pre)
+            failures.extend(info["failure"])
+            if terminated or truncated:
+                break
+        info = dict(info, events=events, failure=tuple(failures))
+        return obs, total, terminated, truncated, info
 
     def step_to(
         self, tip_target: tuple[float, float, float], yaw_target: float, close_jaw: bool
@@ -396,6 +473,31 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise StartStateError(f"obstacle_pose must be finite, got {(x, y, yaw)}")
         self.sim.set_obstacle_pose((x, y), yaw)
         self._moved = True
+
+    def goal_position(self, target: str) -> NDArray[np.float64]:
+        """The goal position (the top of the goal peg) that observations show for ``target`` [m], (3,)."""
+        return np.asarray(self.sim.peg_top(self.layout.close_peg if target == "close" else self.layout.far_peg))
+
+    def _set_target(self, target: str) -> None:
+        """Point the goal at ``target``'s peg (``close`` or ``far``)."""
+        self.target = target
+        self.goal_peg = self.layout.close_peg if target == "close" else self.layout.far_peg
+        self.goal_pos = self.sim.peg_top(self.goal_peg)
+        self._goal_location = f"peg{self.goal_peg}"
+        self._goal_xyz = tuple(float(v) for v in self.goal_pos)
+
+    def _choose_target(self, given: Any) -> None:
+        """The episode's target: the ``target`` option, else (``target="random"``) one drawn from the env's RNG."""
+        if given is not None:
+            if given not in TARGETS:
+                raise StartStateError(f"the target option must be one of {', '.join(TARGETS)}, got {given!r}")
+            if self.target_choice != "random" and given != self.target_choice:
+                raise StartStateError(
+                    f"this env's target is {self.target_choice!r}; a target option {given!r} needs target='random'"
+                )
+            self._set_target(str(given))
+        elif self.target_choice == "random":
+            self._set_target(TARGETS[int(self.np_random.integers(len(TARGETS)))])
 
     def obstacle_option(self) -> list[float] | None:
         """The current obstacle pose as a reset option ``[x, y, yaw]`` (None without a physical obstacle)."""

@@ -95,11 +95,13 @@ class ScriptedExpert:
     def for_env(cls, env: object, config: ExpertConfig | None = None) -> ScriptedExpert:
         """An expert matched to a ``PegTransferEnv`` (wrapped or not): its layout, obstacle and speed scaling."""
         base = getattr(env, "unwrapped", env)
+        # One action lasts a decision: ``decision_ticks`` control ticks in an env at the loop's rate, else one.
+        period = base.control_dt * (getattr(base, "decision_ticks", None) or 1)  # type: ignore[attr-defined]
         return cls(
             layout=base.layout,  # type: ignore[attr-defined]
             obstacle=base.obstacle,  # type: ignore[attr-defined]
-            max_step=base.max_speed * base.control_dt,  # type: ignore[attr-defined]
-            max_yaw_step=base.max_yaw_rate * base.control_dt,  # type: ignore[attr-defined]
+            max_step=base.max_speed * period,  # type: ignore[attr-defined]
+            max_yaw_step=base.max_yaw_rate * period,  # type: ignore[attr-defined]
             config=config,
         )
 
