@@ -53,7 +53,9 @@ def generalization_starts(
     """``n`` start-state option dicts, the same for a given ``(n, seed, target, obstacle, obstacle_poses)``.
 
     With ``obstacle_poses="random"`` each also holds an ``obstacle_pose`` ``[x, y, yaw]``; the tool starts are the
-    same as with fixed poses except where a start falls in the moved obstacle and is redrawn.
+    same as with fixed poses except where a start falls in the moved obstacle and is redrawn. With
+    ``target="random"`` (a goal-conditioned agent's test) each start also holds its ``target``, alternating close and
+    far, with the same tool starts as a fixed target.
     """
     from cosurgeon.envs.peg_transfer import PegTransferEnv
     from cosurgeon.sim.scene import sample_obstacle_pose
@@ -79,6 +81,8 @@ def generalization_starts(
             env.reset(options=opts)
         except StartStateError:
             continue
+        if target == "random":
+            opts["target"] = ("close", "far")[len(starts) % 2]
         starts.append(opts)
         pose = None
     env.close()
@@ -111,10 +115,16 @@ def evaluate_generalization(
     from cosurgeon.envs.rollout import rollout
 
     # Version 2 observations: an obstacle-aware agent reads the obstacle's part, every other agent the first 19 values.
-    env = PegTransferEnv(target=target, obstacle=obstacle, obs_version=2)
+    # Each agent runs at the rate it was trained at (its ``rate``: the paper's 10 Hz env, or the loop's 50 Hz ticks
+    # with its action held for ``decision_ticks``), so the test and the deployed loop see the same agent.
+    envs: dict[tuple[tuple[str, Any], ...], Any] = {}
     out: dict[str, dict[str, Any]] = {}
     with Progress(disable=not progress, transient=True) as bar:
         for name, policy in agents.items():
+            rate = tuple(sorted((getattr(policy, "rate", None) or {}).items()))
+            if rate not in envs:
+                envs[rate] = PegTransferEnv(target=target, obstacle=obstacle, obs_version=2, **dict(rate))
+            env = envs[rate]
             task = bar.add_task(f"generalisation: {name}", total=len(starts))
             flags, clean, steps = [], [], []
             for opts in starts:
@@ -134,7 +144,8 @@ def evaluate_generalization(
                 "steps": steps,
                 "mean_steps": float(np.mean(steps)) if steps else math.nan,
             }
-    env.close()
+    for env in envs.values():
+        env.close()
     return out
 
 
@@ -266,7 +277,10 @@ def write_generalization(
     )
     paths = [t.observations[:, :3] for t in load_demos(demos_path)] if demos_path else []
     layout = SceneLayout()
-    goal = layout.far_peg if env_kwargs["target"] == "far" else layout.close_peg
+    target = env_kwargs["target"]
+    goal: int | list[int] = {"far": layout.far_peg, "close": layout.close_peg}.get(
+        target, [layout.close_peg, layout.far_peg]
+    )
     pose = obstacle_pose(layout, env_kwargs["obstacle"]) if env_kwargs["obstacle"] == "physical" else None
     moved = env_kwargs.get("obstacle_poses", "fixed") == "random"
     figs = plot_generalization(
@@ -322,7 +336,7 @@ def plot_generalization(
     starts: Sequence[dict[str, Any]],
     demo_paths: Sequence[NDArray[np.floating]],
     pegs: NDArray[np.floating],
-    goal_peg: int,
+    goal_peg: int | Sequence[int],
     start_peg: int,
     out: Path,
     obstacle: ObstaclePose | None = None,
@@ -330,6 +344,8 @@ def plot_generalization(
     obstacle_label: str = "obstacle",
 ) -> list[Path]:
     """Fig. 4 style: one panel per agent, start points coloured by success, the demonstrations as lines.
+
+    ``goal_peg`` is the goal peg's index into ``pegs``, or several (a goal-conditioned test's targets).
 
     Where the results hold ``clean`` flags, a start placed with a failure on the way is drawn apart from a success
     (the paper's: a transfer without failures). ``obstacle`` ((centre (3,) [m], yaw [rad])) draws the obstacle's
@@ -363,7 +379,9 @@ def plot_generalization(
             linewidths=0.8,
         )
         ax.scatter(*(pegs[start_peg, :2] * 1000.0), marker="s", s=40, c="k", label="start peg")
-        ax.scatter(*(pegs[goal_peg, :2] * 1000.0), marker="*", s=90, c="#2ca02c", label="goal peg")
+        goals = [goal_peg] if isinstance(goal_peg, int) else list(goal_peg)
+        ax.scatter(*(pegs[goals, :2] * 1000.0).T, marker="*", s=90, c="#2ca02c",
+                   label="goal peg" if len(goals) == 1 else "goal pegs (half the starts each)")  # fmt: skip
         if obstacle is not None:
             (cx, cy, _), yaw = obstacle
             ht, hw = obstacle_half

@@ -172,6 +172,31 @@ class _Shared:
     trajectories: Sequence[Trajectory]
     env_kwargs: dict[str, Any]
     starts: list[dict[str, Any]]
+    deployed: int = 0
+    """Starts per condition of the deployed evaluation (0: none)."""
+    deployed_seed: int = 0
+
+
+def deployed_conditions(env_kwargs: dict[str, Any]) -> list[tuple[str, str]]:
+    """The (target, obstacle) conditions an agent trained in ``env_kwargs`` is evaluated in, deployed: its own
+    target (both pegs for ``target="random"``) and obstacle, and the visual obstacle beside none (it changes what the
+    endoscope shows, not what the agent observes)."""
+    targets = ("close", "far") if env_kwargs["target"] == "random" else (env_kwargs["target"],)
+    obstacle = env_kwargs["obstacle"]
+    obstacles = ("none", "visual") if obstacle in ("none", "visual") else (obstacle,)
+    return [(t, o) for t in targets for o in obstacles]
+
+
+def _deployed(run_dir: Path, env_kwargs: dict[str, Any], n: int, seed: int) -> list[dict[str, Any]]:
+    """The trained agent alone in the 50 Hz loop (:func:`~cosurgeon.trial.deployed.evaluate_deployed`), here."""
+    import functools
+
+    from cosurgeon.agents.registry import shared_control_agent
+    from cosurgeon.control.controller import SharedControlConfig
+    from cosurgeon.trial.deployed import evaluate_deployed
+
+    make = functools.partial(shared_control_agent, str(run_dir))
+    return evaluate_deployed(make, n, SharedControlConfig(time_limit=60.0), deployed_conditions(env_kwargs), seed)
 
 
 def _run_one(shared: _Shared, item: tuple[SweepVariant, int, str]) -> dict[str, Any]:
@@ -203,6 +228,7 @@ def _run_one(shared: _Shared, item: tuple[SweepVariant, int, str]) -> dict[str, 
     name = variant.name
     env = shared.env_kwargs
     res = evaluate_generalization({name: load_policy(out)}, shared.starts, env["target"], env["obstacle"])[name]
+    deployed = _deployed(out, env, shared.deployed, shared.deployed_seed) if shared.deployed else None
     t2 = time.perf_counter()
     return {
         "variant": name,
@@ -219,6 +245,8 @@ def _run_one(shared: _Shared, item: tuple[SweepVariant, int, str]) -> dict[str, 
         "clean": res["clean"],
         "best_success_random": best,
         "final_success_random": final,
+        "deployed": deployed,
+        "deployed_n": shared.deployed,
         "curve": curve,
         "train_seconds": t1 - t0,
         "eval_seconds": t2 - t1,
@@ -235,6 +263,7 @@ def run_sweep(
     backend: Backend,
     say: Callable[[str], None] = print,
     quick: bool = False,
+    deployed: int = 0,
 ) -> dict[str, Any]:
     """Train every variant with every seed, evaluate each on the same starts, and write the table and Fig. 2.
 
@@ -248,6 +277,8 @@ def run_sweep(
         backend: where the runs go, one work item per (variant, seed).
         say: where progress lines go.
         quick: recorded (the budgets are in the variants' configs).
+        deployed: also run each trained agent alone in the 50 Hz shared-control loop from this many starts per
+            condition (:func:`deployed_conditions`; start seed ``start_seed``), in the same work item; 0: not.
 
     Returns:
         The record written to ``out/sweep.json``.
@@ -263,7 +294,7 @@ def run_sweep(
     out = Path(out).resolve()
     trajs, env_kwargs, starts = _inputs(demos_path, n_starts, start_seed)
     t_start = time.perf_counter()
-    results, todo = _plan_runs(out, variants, seeds, n_starts, start_seed)
+    results, todo = _plan_runs(out, variants, seeds, n_starts, start_seed, deployed)
     say(
         f"sweep: {len(variants)} variant(s) x {len(seeds)} seed(s) = {len(variants) * len(seeds)} runs, "
         f"{len(results)} done, {len(todo)} to run on the {backend.name} backend; {n_starts} starts each"
@@ -271,13 +302,13 @@ def run_sweep(
 
     if todo:
         backend.map(
-            functools.partial(_run_one, _Shared(trajs, env_kwargs, starts)),
+            functools.partial(_run_one, _Shared(trajs, env_kwargs, starts, deployed, start_seed)),
             todo,
             on_result=functools.partial(_keep, todo, results, start_seed, say),
             desc="sweep",
             label=lambda i, it: f"{it[0].name} seed {it[1]}",
         )
-    table, curves, core_seconds = _table(variants, seeds, results, n_starts)
+    table, curves, core_seconds = _table(variants, seeds, results, n_starts, deployed)
     figures = _figures(table, curves, results, starts, trajs, env_kwargs, out)
     record = run_record(
         "sweep",
@@ -287,6 +318,7 @@ def run_sweep(
             "seeds": list(seeds),
             "n_starts": n_starts,
             "start_seed": start_seed,
+            "deployed": deployed,
             "quick": quick,
             "env": env_kwargs,
             "backend": backend.describe(),
@@ -345,7 +377,7 @@ def _check_variants(variants: Sequence[SweepVariant], seeds: Sequence[int]) -> l
 
 
 def _plan_runs(
-    out: Path, variants: Sequence[SweepVariant], seeds: Sequence[int], n_starts: int, start_seed: int
+    out: Path, variants: Sequence[SweepVariant], seeds: Sequence[int], n_starts: int, start_seed: int, deployed: int = 0
 ) -> tuple[dict[tuple[str, int], dict[str, Any]], list[tuple[SweepVariant, int, str]]]:
     """The results already in ``out`` (by (variant name, seed)) and the work items of the runs still to do.
 
@@ -364,9 +396,11 @@ def _plan_runs(
                     old.get("config") != v.config_dict()
                     or old.get("n") != n_starts
                     or old.get("start_seed") != start_seed
+                    or old.get("deployed_n", 0) != deployed
                 ):
                     raise ConfigError(
-                        f"{run_dir} holds a {v.name} run with other settings (config, --n-starts or --start-seed); "
+                        f"{run_dir} holds a {v.name} run with other settings (config, --n-starts, --start-seed or "
+                        "--deployed); "
                         "pass another --out, or the same settings to resume"
                     )
                 results[(v.name, s)] = old
@@ -384,10 +418,11 @@ def _run_line(res: dict[str, Any], seed: int) -> str:
             f"{res['final_success_random']:.2f}"
         )
     trained = f"trained in {res['train_seconds']:.0f} s"
-    clean = ""
-    if res.get("clean_successes", res["successes"]) != res["successes"]:
-        clean = f", {res['clean_successes']} without a failure"
-    return f"{res['variant']} seed {seed}: {res['successes']}/{res['n']} starts{clean} ({trained}{during})"
+    clean = res.get("clean_successes", res["successes"])
+    line = f"{res['variant']} seed {seed}: {clean}/{res['n']} successes (placed {res['successes']}; {trained}{during})"
+    for row in res.get("deployed") or []:
+        line += f"; deployed {row['target']}-{row['obstacle']} {row['success']}/{row['starts']}"
+    return line
 
 
 def _table(
@@ -395,24 +430,47 @@ def _table(
     seeds: Sequence[int],
     results: dict[tuple[str, int], dict[str, Any]],
     n_starts: int,
+    deployed: int = 0,
 ) -> tuple[dict[str, Any], dict[str, list[list[dict[str, Any]]]], float]:
     """Per variant its row of ``sweep.json``; the training curves of the variants that have them; the core seconds
-    [s] of all runs (training plus evaluation)."""
+    [s] of all runs (training plus evaluation).
+
+    A success is the paper's (placed without a failure event): ``successes``, ``mean``, ``sd`` and ``ci95`` count
+    those; ``placed`` and ``placed_summary`` the placements, failures or not, beside them. ``deployed`` holds the
+    same per condition of the deployed evaluation."""
     table: dict[str, Any] = {}
     curves: dict[str, list[list[dict[str, Any]]]] = {}
     core_seconds = 0.0
     for v in variants:
         runs = [results[(v.name, s)] for s in seeds]
-        succ = [int(r["successes"]) for r in runs]
+        placed = [int(r["successes"]) for r in runs]
+        succ = [int(r.get("clean_successes", r["successes"])) for r in runs]
         order = sorted(range(len(runs)), key=lambda k: (succ[k], seeds[k]))
+        rows: dict[str, Any] = {}
+        for r in runs:
+            for row in r.get("deployed") or []:
+                rows.setdefault(f"{row['target']}-{row['obstacle']}", []).append(row)
         table[v.name] = {
             "learner": v.learner,
             "overrides": dict(v.overrides),
             "seeds": list(seeds),
             "successes": succ,
-            "clean_successes": [int(r.get("clean_successes", r["successes"])) for r in runs],
+            "clean_successes": succ,
+            "placed": placed,
+            "placed_summary": summarise_seeds(placed, n_starts),
             "n": n_starts,
             **summarise_seeds(succ, n_starts),
+            "deployed": {
+                cond: {
+                    "n": deployed,
+                    "successes": [x["success"] for x in cond_rows],
+                    "placed": [x["placed"] for x in cond_rows],
+                    **summarise_seeds([x["success"] for x in cond_rows], deployed),
+                    "placed_summary": summarise_seeds([x["placed"] for x in cond_rows], deployed),
+                }
+                for cond, cond_rows in rows.items()
+                if len(cond_rows) == len(runs)
+            },
             "median_seed": seeds[order[(len(order) - 1) // 2]],
             "best_success_random": [r["best_success_random"] for r in runs],
             "final_success_random": [r["final_success_random"] for r in runs],

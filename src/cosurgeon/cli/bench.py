@@ -162,3 +162,39 @@ def bench_backend_cmd(n_starts: int, workers: int, agent: str, seed: int, backen
             f"ray / local: test {result['ratio_test']:.3f}, total {result['ratio_total']:.3f}; "
             f"identical outcomes: {result['identical']}"
         )
+
+
+@bench.command("train")
+@click.option("--learner", type=click.Choice(["gail", "random-gail", "tgail"]), default="tgail", show_default=True)
+@click.option("--runs", type=click.IntRange(min=1), default=2, show_default=True, help="Training seeds 0..RUNS-1.")
+@click.option("--parallel", type=click.IntRange(min=1), default=2, show_default=True, help="Runs at a time.")
+@click.option(
+    "--timesteps",
+    type=click.IntRange(min=1),
+    default=None,
+    help="A smaller budget (a quick check); default the training default, which the 10-minute budget is about.",
+)
+@click.option("--quick", is_flag=True, help="One run of 2 rollouts (a smoke run: the times say nothing).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def bench_train_cmd(learner: str, runs: int, parallel: int, timesteps: int | None, quick: bool, as_json: bool) -> None:
+    """Wall and core time of training runs (the shipped tgail's demonstrations), against 10 minutes per seed."""
+    from cosurgeon.bench.train import bench_train
+    from cosurgeon.provenance import package_versions
+
+    if quick:
+        runs, parallel, timesteps = 1, 1, 2 * 8 * 160
+    result = bench_train(learner, runs=runs, parallel=parallel, timesteps=timesteps)
+    result["versions"] = package_versions()
+    if as_json:
+        emit_json(result)
+        return
+    for r in result["per_run"]:
+        click.echo(
+            f"{learner} seed {r['seed']}: trained in {r['train_seconds']:.0f} s ({r['cpu_s']:.0f} s of CPU), "
+            f"kept policy's success {r['best_score']:.2f}"
+        )
+    click.echo(
+        f"slowest {result['slowest_train_s']:.0f} s of the {result['budget_s']:.0f} s budget (ratio "
+        f"{result['budget_ratio']:.2f}), {result['parallel']} at a time; {result['core_hours']:.3f} core-hours; "
+        f"load average {result['load_average_before'][0]:.1f} before, {result['load_average_after'][0]:.1f} after"
+    )

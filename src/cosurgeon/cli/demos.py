@@ -60,10 +60,23 @@ def demos() -> None:
     help="Output directory (a Minari dataset plus demos.json).",
 )
 @click.option("--n", "n", type=click.IntRange(min=1), default=10, show_default=True, help="Demonstrations to keep.")
-@click.option("--target", type=TARGETS, default="far", show_default=True, help="Goal peg.")
+@click.option(
+    "--target",
+    type=click.Choice(["close", "far", "random"]),
+    default="far",
+    show_default=True,
+    help="Goal peg; random: both pegs, alternating (for a goal-conditioned agent).",
+)
 @click.option("--obstacle", type=OBSTACLES, default="none", show_default=True, help="Obstacle variant.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Master seed; episode i uses seed + i.")
 @click.option("--random-starts", is_flag=True, help="Random tool starts instead of one shared start.")
+@click.option(
+    "--rate",
+    type=click.Choice(["env", "loop"]),
+    default="env",
+    show_default=True,
+    help="env: the paper's 10 Hz env; loop: the 50 Hz shared-control loop, each action held for 5 ticks.",
+)
 @click.option(
     "--obstacle-poses",
     type=click.Choice(["fixed", "random"]),
@@ -103,6 +116,7 @@ def demos_record(
     obstacle: str,
     seed: int,
     random_starts: bool,
+    rate: str,
     obstacle_poses: str,
     action_noise: float,
     overwrite: bool,
@@ -121,6 +135,8 @@ def demos_record(
     if robot_spec != "sim":
         if operator is None:
             raise click.UsageError("--robot crtk:<ARM> records a person: pass their device with --operator")
+        if target == "random" or rate != "env":
+            raise click.UsageError("--target random and --rate are for the scripted expert; drop them with --robot")
         _record_on_robot(out, n, target, obstacle, seed, overwrite, robot_spec, operator, scene, confirm_placement,
                          console_keys, time_limit, registration)  # fmt: skip
         return
@@ -142,6 +158,7 @@ def demos_record(
         overwrite,
         progress=True,
         obstacle_poses=obstacle_poses,
+        rate=rate,
     )
     steps = [e["steps"] for e in rec["episodes"]]
     click.echo(f"recorded {len(steps)} demonstrations ({sum(steps)} steps, {rec['attempts']} attempts) to {out}")

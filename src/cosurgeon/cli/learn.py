@@ -179,6 +179,13 @@ def compare(
 )
 @click.option("--start-seed", type=int, default=0, show_default=True, help="Seed of the start set.")
 @click.option("--quick", is_flag=True, help="Tiny training budgets and 20 starts (a smoke run; agents will be poor).")
+@click.option(
+    "--deployed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Also run each trained agent alone in the 50 Hz shared-control loop from this many starts per condition.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the table as one JSON object.")
 @backend_options("Runs (train, then evaluate) at the same time")
 def sweep(
@@ -192,6 +199,7 @@ def sweep(
     n_starts: int | None,
     start_seed: int,
     quick: bool,
+    deployed: int,
     as_json: bool,
     backend: str,
     workers: int | None,
@@ -235,6 +243,7 @@ def sweep(
             be,
             say=(lambda _: None) if as_json else click.echo,
             quick=quick,
+            deployed=deployed,
         )
     if as_json:
         emit_json({k: record[k] for k in ("config", "learners", "core_hours", "figures")})
@@ -244,8 +253,12 @@ def sweep(
             "" if row["sd"] is None else f", SD {row['sd']:.3f}, 95 % CI [{row['ci95'][0]:.3f}, {row['ci95'][1]:.3f}]"
         )
         click.echo(
-            f"{name:28s} mean {row['mean']:.3f} over {row['seeds_n']} seeds{spread}; successes {row['successes']}"
+            f"{name:28s} success mean {row['mean']:.3f} over {row['seeds_n']} seeds{spread}; successes "
+            f"{row['successes']} (placed {row['placed']})"
         )
+        for cond, d in row["deployed"].items():
+            dspread = "" if d["sd"] is None else f", SD {d['sd']:.3f}, 95 % CI [{d['ci95'][0]:.3f}, {d['ci95'][1]:.3f}]"
+            click.echo(f"{'':28s} deployed {cond:13s} mean {d['mean']:.3f}{dspread}; successes {d['successes']}")
     click.echo(f"{record['core_hours']:.2f} core-hours; wrote {out / 'sweep.json'} {' '.join(record['figures'])}")
 
 
@@ -313,13 +326,16 @@ def evaluate_generalization_cmd(
     click.echo(f"wrote {', '.join(record['figures'])} and {out / 'generalization.json'}")
 
 
-#: The dVRK study's four conditions (``cosurgeon.trial.deployed.DEPLOYED_VARIANTS``; here without importing it).
+#: Every condition (``cosurgeon.trial.deployed.ALL_DEPLOYED_VARIANTS``; here without importing it); the default is
+#: the dVRK study's four (all but far-visual).
 _DEPLOYED_CONDITIONS: tuple[tuple[str, str], ...] = (
     ("close", "none"),
     ("close", "visual"),
     ("far", "none"),
+    ("far", "visual"),
     ("far", "physical"),
 )
+_STUDY_CONDITIONS = ("close-none", "close-visual", "far-none", "far-physical")
 
 
 @evaluate.command("deployed")
@@ -332,14 +348,25 @@ _DEPLOYED_CONDITIONS: tuple[tuple[str, str], ...] = (
     "conditions",
     type=click.Choice([f"{t}-{o}" for t, o in _DEPLOYED_CONDITIONS]),
     multiple=True,
-    help="Only this condition (repeatable); default all four.",
+    help="Only this condition (repeatable); default the dVRK study's four (all but far-visual).",
 )
+@backend_options("Chunks of 25 starts run at the same time")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 def evaluate_deployed_cmd(
-    agents: str, n_starts: int, seed: int, time_limit: float, conditions: tuple[str, ...], as_json: bool
+    agents: str,
+    n_starts: int,
+    seed: int,
+    time_limit: float,
+    conditions: tuple[str, ...],
+    backend: str,
+    address: str | None,
+    workers: int | None,
+    as_json: bool,
 ) -> None:
     """Each agent alone in the 50 Hz shared-control loop (SUP, idle operator), in the dVRK study's four conditions."""
     import functools
+
+    from rich.progress import Progress
 
     from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.control.controller import SharedControlConfig
@@ -350,11 +377,18 @@ def evaluate_deployed_cmd(
     if not names:
         raise CosurgeonError("--agents is empty; pass e.g. --agents tgail,gail or a checkpoint path")
     cfg = SharedControlConfig(time_limit=time_limit)
-    chosen = [c for c in _DEPLOYED_CONDITIONS if not conditions or f"{c[0]}-{c[1]}" in conditions]
-    results = {
-        n: evaluate_deployed(functools.partial(shared_control_agent, n), n_starts, cfg, chosen, seed=seed)
-        for n in names
-    }
+    wanted = conditions or _STUDY_CONDITIONS
+    chosen = [c for c in _DEPLOYED_CONDITIONS if f"{c[0]}-{c[1]}" in wanted]
+    for n in names:  # a bad name fails here, in one line, before any worker starts
+        shared_control_agent(n, cfg)
+    results = {}
+    with backend_from_options(backend, workers, address) as be, Progress(disable=as_json, transient=True) as bar:
+        for n in names:
+            task = bar.add_task(f"deployed: {n}", total=n_starts * len(chosen))
+            results[n] = evaluate_deployed(
+                functools.partial(shared_control_agent, n), n_starts, cfg, chosen, seed=seed, backend=be,
+                on_done=functools.partial(bar.advance, task),
+            )  # fmt: skip
     record = run_record(
         "evaluate deployed",
         {
@@ -362,6 +396,7 @@ def evaluate_deployed_cmd(
             "n_starts": n_starts,
             "time_limit": time_limit,
             "conditions": [f"{t}-{o}" for t, o in chosen],
+            "backend": backend,
             "shared_control": config_dict(cfg),
         },
         seed,
@@ -372,7 +407,8 @@ def evaluate_deployed_cmd(
         return
     for n, rows in results.items():
         for r in rows:
+            lo, hi = r["success_ci95"]
             click.echo(
                 f"{n:16s} {r['target']:5s}/{r['obstacle']:8s} success {r['success']:3d}/{r['starts']} "
-                f"(placed {r['placed']}, timeouts {r['timeouts']}), failures {r['failure_kinds']}"
+                f"[{lo:.2f}-{hi:.2f}] (placed {r['placed']}, timeouts {r['timeouts']}), failures {r['failure_kinds']}"
             )

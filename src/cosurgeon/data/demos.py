@@ -40,6 +40,7 @@ __all__ = [
     "DEFAULT_START",
     "DEMOS_FORMAT",
     "DEMOS_FORMAT_VERSION",
+    "RATES",
     "DemoFileError",
     "Trajectory",
     "demos_env_kwargs",
@@ -90,6 +91,12 @@ def _minari_root(path: Path) -> Iterator[None]:
             os.environ["MINARI_DATASETS_PATH"] = old
 
 
+#: The rates demonstrations are recorded (and agents trained) at: ``env``, the paper's env (one 10 Hz step per
+#: action, each component clipped), and ``loop``, the shared-control loop (50 Hz ticks, the action held for five, each
+#: tick bounded as the loop bounds it: ``PegTransferEnv(decision_ticks=...)``).
+RATES: dict[str, dict[str, Any]] = {"env": {}, "loop": {"control_dt": 0.02, "decision_ticks": 5}}
+
+
 def record_demos(
     out: Path,
     n: int = 10,
@@ -101,6 +108,7 @@ def record_demos(
     overwrite: bool = False,
     progress: bool = False,
     obstacle_poses: str = "fixed",
+    rate: str = "env",
 ) -> dict[str, Any]:
     """Record ``n`` scripted-expert episodes into a Minari dataset at ``out``.
 
@@ -119,6 +127,8 @@ def record_demos(
         obstacle_poses: ``"fixed"`` or ``"random"``: with ``random`` (physical obstacle only) every episode draws the
             obstacle's pose, the observations are version 2 (25,, with the obstacle's pose and kind) and the expert
             detours around the obstacle where it stands. Each episode's options then hold its ``obstacle_pose``.
+        rate: ``"env"`` (the paper's env: one 10 Hz step per action) or ``"loop"`` (:data:`LOOP_RATE`: the
+            shared-control loop's 50 Hz ticks with each action held for five, the rate the agents are deployed at).
 
     Returns:
         The sidecar record written to ``out/demos.json``.
@@ -135,12 +145,15 @@ def record_demos(
     if n < 1:
         raise DemoFileError("n must be at least 1")
     out.parent.mkdir(parents=True, exist_ok=True)
+    if rate not in RATES:
+        raise DemoFileError(f"unknown rate {rate!r}; use one of {', '.join(RATES)}")
     env_kwargs: dict[str, Any] = {"target": target, "obstacle": obstacle}
     if obstacle_poses != "fixed":
         env_kwargs.update(obstacle_poses=obstacle_poses, obs_version=2)
+    env_kwargs.update(RATES[rate])
     env = gym.make("cosurgeon/PegTransfer-v0", **env_kwargs)
     policy = _NoisyExpert(ScriptedExpert.for_env(env), action_noise)
-    buffers, episodes, attempts = _record_episodes(env, policy, n, seed, random_starts, progress)
+    buffers, episodes, attempts = _record_episodes(env, policy, n, seed, random_starts, progress, target == "random")
     env.close()
     config = {
         "n": n,
@@ -150,6 +163,8 @@ def record_demos(
         "action_noise": action_noise,
         "obstacle_poses": obstacle_poses,
     }
+    if rate != "env":  # (an "env" record stays as before this option)
+        config.update(rate=rate, **RATES[rate])
     description = (
         f"Scripted-expert peg transfer, target={target}, obstacle={obstacle} ({obstacle_poses} pose), "
         f"{'random' if random_starts else 'shared'} starts, action noise {action_noise}"
@@ -169,9 +184,16 @@ def record_demos(
 
 
 def _record_episodes(
-    env: gym.Env[Any, Any], policy: _NoisyExpert, n: int, seed: int, random_starts: bool, progress: bool
+    env: gym.Env[Any, Any],
+    policy: _NoisyExpert,
+    n: int,
+    seed: int,
+    random_starts: bool,
+    progress: bool,
+    both_targets: bool = False,
 ) -> tuple[list[Any], list[dict[str, Any]], int]:
-    """Attempts until ``n`` succeed (at most 3 n): (buffers, episode records, attempts)."""
+    """Attempts until ``n`` succeed (at most 3 n): (buffers, episode records, attempts). ``both_targets``: the kept
+    episodes alternate the close and the far peg (the ``target`` start option)."""
     from rich.progress import Progress
 
     episodes: list[dict[str, Any]] = []
@@ -184,9 +206,10 @@ def _record_episodes(
                 raise DemoFileError(f"the expert succeeded in only {len(episodes)} of {attempts} episodes")
             ep_seed = seed + attempts
             attempts += 1
-            recorded = _record_episode(
-                env, policy, ep_seed, None if random_starts else dict(DEFAULT_START), len(buffers)
-            )
+            options = None if random_starts else dict(DEFAULT_START)
+            if both_targets:
+                options = dict(options or {}, target=("close", "far")[len(episodes) % 2])
+            recorded = _record_episode(env, policy, ep_seed, options, len(buffers))
             if recorded is None:  # keep successful demonstrations only; the count of attempts is recorded
                 continue
             buffers.append(recorded[0])
@@ -348,6 +371,9 @@ def demos_env_kwargs(path: Path | str) -> dict[str, Any]:
     out = {"target": meta["target"], "obstacle": meta["obstacle"]}
     if meta.get("obstacle_poses", "fixed") != "fixed":
         out.update(obstacle_poses=meta["obstacle_poses"], obs_version=2)
+    for key in ("control_dt", "decision_ticks"):  # demonstrations recorded at the loop's rate (rate="loop")
+        if meta.get(key) is not None:
+            out[key] = meta[key]
     return out
 
 

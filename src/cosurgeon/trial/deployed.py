@@ -9,8 +9,10 @@ logs it beside each shared-control trial, so a report can count how often the hu
 
 from __future__ import annotations
 
+import functools
+import math
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,7 +23,10 @@ from cosurgeon.operators.base import IdleOperator
 from cosurgeon.trial.log import TrialResult, success
 from cosurgeon.trial.loop import run_trial
 
-__all__ = ["DEPLOYED_VARIANTS", "agent_alone_trial", "evaluate_deployed"]
+if TYPE_CHECKING:
+    from cosurgeon.backend import Backend
+
+__all__ = ["ALL_DEPLOYED_VARIANTS", "DEPLOYED_VARIANTS", "agent_alone_trial", "deployed_chunk", "evaluate_deployed"]
 
 #: The dVRK study's four conditions (target, obstacle).
 DEPLOYED_VARIANTS: tuple[tuple[str, str], ...] = (
@@ -30,6 +35,8 @@ DEPLOYED_VARIANTS: tuple[tuple[str, str], ...] = (
     ("far", "none"),
     ("far", "physical"),
 )
+#: Every (target, obstacle) pair of the peg transfer; the far peg behind the visual obstacle is in no study.
+ALL_DEPLOYED_VARIANTS: tuple[tuple[str, str], ...] = (*DEPLOYED_VARIANTS[:3], ("far", "visual"), ("far", "physical"))
 
 
 def agent_alone_trial(
@@ -53,49 +60,97 @@ def agent_alone_trial(
     )  # fmt: skip
 
 
+def _wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score 95 % interval of a rate ``k / n``."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (max(0.0, c - h), min(1.0, c + h))
+
+
+def deployed_chunk(
+    make_agent: Callable[[SharedControlConfig], Any],
+    config: SharedControlConfig,
+    item: tuple[str, str, Sequence[int]],
+) -> list[tuple[bool, bool, bool, float, tuple[str, ...]]]:
+    """Worker: one agent alone from the start seeds ``item = (target, obstacle, seeds)``; per start (placed,
+    success, timeout, completion time [s], failure kinds)."""
+    target, obstacle, seeds = item
+    agent = make_agent(config)
+    out = []
+    for s in seeds:
+        r = agent_alone_trial(agent, target, obstacle, int(s), config)
+        out.append((bool(r.placed), bool(success(r)), r.status == "timeout", float(r.completion_time),
+                    tuple(sorted(set(r.failures)))))  # fmt: skip
+    return out
+
+
 def evaluate_deployed(
     make_agent: Callable[[SharedControlConfig], Any],
     n_starts: int,
     config: SharedControlConfig,
     variants: Sequence[tuple[str, str]] = DEPLOYED_VARIANTS,
     seed: int = 0,
+    backend: Backend | None = None,
+    chunk: int = 25,
+    on_done: Callable[[int], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Success of an agent alone in the loop, per variant, over ``n_starts`` seeded random starts.
 
     Args:
-        make_agent: ``(config) -> Policy`` (e.g. ``functools.partial(shared_control_agent, "tgail")``).
+        make_agent: ``(config) -> Policy`` (e.g. ``functools.partial(shared_control_agent, "tgail")``), picklable
+            for a backend.
         n_starts: starts per variant (start seeds ``seed * 100003 + i``).
         config: the loop's settings (rate, caps, reference path, time limit).
         variants: (target, obstacle) pairs.
         seed: picks the start seeds.
+        backend: where the trials run (:mod:`cosurgeon.backend`), in chunks of ``chunk`` starts; None: here.
+        on_done: called with the number of starts of each finished chunk (a progress bar).
 
     Returns:
         One row per variant: ``placed`` (on the goal peg, failures or not), ``success`` (placed with no failure
-        event, the paper's definition), ``timeouts``, the median time of the placed trials [s] and the failure kinds.
+        event, the paper's definition), their Wilson 95 % intervals, ``timeouts``, the median time of the placed
+        trials [s] and the failure kinds. The outcome of each start does not depend on the backend or the chunks.
     """
+    items: list[tuple[str, str, list[int]]] = []
+    for target, obstacle in variants:
+        seeds = [seed * 100003 + i for i in range(n_starts)]
+        items.extend((target, obstacle, seeds[k : k + chunk]) for k in range(0, n_starts, chunk))
+    fn = functools.partial(deployed_chunk, make_agent, config)
+    done = (lambda i, r: on_done(len(r))) if on_done is not None else None
+    if backend is None:
+        results = []
+        for i, it in enumerate(items):
+            results.append(fn(it))
+            if done is not None:
+                done(i, results[-1])
+    else:
+        results = backend.map(fn, items, on_result=done, desc="deployed evaluation",
+                              label=lambda i, it: f"{it[0]}-{it[1]} starts {it[2][0]}..{it[2][-1]}")  # fmt: skip
     rows = []
     for target, obstacle in variants:
-        agent = make_agent(config)
-        placed = clean = timeouts = 0
-        times: list[float] = []
+        trials = [t for it, res in zip(items, results, strict=True) if it[:2] == (target, obstacle) for t in res]
+        placed = sum(t[0] for t in trials)
+        clean = sum(t[1] for t in trials)
+        times = [t[3] for t in trials if t[0]]
         kinds: dict[str, int] = {}
-        for i in range(n_starts):
-            r = agent_alone_trial(agent, target, obstacle, seed * 100003 + i, config)
-            placed += r.placed
-            clean += success(r)
-            timeouts += r.status == "timeout"
-            if r.placed:
-                times.append(r.completion_time)
-            for k in set(r.failures):
+        for t in trials:
+            for k in t[4]:
                 kinds[k] = kinds.get(k, 0) + 1
         rows.append(
             {
                 "target": target,
                 "obstacle": obstacle,
-                "starts": n_starts,
+                "starts": len(trials),
                 "placed": placed,
                 "success": clean,
-                "timeouts": timeouts,
+                "success_rate": clean / max(1, len(trials)),
+                "success_ci95": list(_wilson(clean, len(trials))),
+                "placed_ci95": list(_wilson(placed, len(trials))),
+                "timeouts": sum(t[2] for t in trials),
                 "median_time_s": float(np.median(times)) if times else None,
                 "failure_kinds": kinds,
             }

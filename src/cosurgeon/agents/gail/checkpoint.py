@@ -48,10 +48,17 @@ class GAILPolicy:
     algo = "gail"
     stateless = True  # act() depends on the observation only: shared control may reuse it for rollouts
 
-    def __init__(self, actor: Actor, normalizer: ObsNormalizer, name: str = "gail") -> None:
+    def __init__(
+        self, actor: Actor, normalizer: ObsNormalizer, name: str = "gail", rate: dict[str, Any] | None = None
+    ) -> None:
         if actor.in_dim != normalizer.dim:
             raise CosurgeonError(f"the actor takes {actor.in_dim} inputs but the normalizer gives {normalizer.dim}")
         self.actor, self.normalizer, self.name = actor, normalizer, name
+        #: The rate the agent was trained at, as ``PegTransferEnv`` arguments: ``{}`` for the paper's env (one
+        #: 10 Hz step per action), or ``{"control_dt": 0.02, "decision_ticks": 5}`` for the loop's rate
+        #: (:data:`cosurgeon.data.demos.RATES`). The generalisation test runs the agent at it, and the shared-control
+        #: loop holds its actions for ``decision_ticks`` ticks (:func:`cosurgeon.agents.registry.shared_control_agent`).
+        self.rate: dict[str, Any] = dict(rate or {})
         #: 2 for an obstacle-aware agent (it reads the obstacle part of version 2 observations), else 1.
         self.obs_version = normalizer.obs_version
         self._scene: NDArray[np.float32] | None = None
@@ -108,13 +115,16 @@ class GAILPolicy:
             stamps = tuple(file_stamp(os.path.join(d, f)) for f in ("normalizer.json", "checkpoint.json"))
         except FileNotFoundError as exc:
             raise CosurgeonError(f"checkpoint {d} is incomplete: {Path(str(exc.filename)).name} is missing") from None
-        normalizer, name = _read_gail_json(d, stamps)
-        return cls(actor, normalizer, name)
+        normalizer, name, rate = _read_gail_json(d, stamps)
+        return cls(actor, normalizer, name, dict(rate))
 
 
 @functools.lru_cache(maxsize=64)
-def _read_gail_json(directory: str, stamps: tuple[tuple[int, int, int], ...]) -> tuple[ObsNormalizer, str]:
-    """(normalizer, variant name) of a checkpoint directory; ``stamps`` keys the cache on the files' versions."""
+def _read_gail_json(
+    directory: str, stamps: tuple[tuple[int, int, int], ...]
+) -> tuple[ObsNormalizer, str, tuple[tuple[str, Any], ...]]:
+    """(normalizer, variant name, trained rate) of a checkpoint directory; ``stamps`` keys the cache on the files'
+    versions."""
     d = Path(directory)
     try:
         normalizer = ObsNormalizer.from_json(json.loads((d / "normalizer.json").read_text()))
@@ -123,10 +133,12 @@ def _read_gail_json(directory: str, stamps: tuple[tuple[int, int, int], ...]) ->
         meta = json.loads((d / "checkpoint.json").read_text())
         fmt = meta.get("format")
         name = str(meta.get("config", {}).get("variant", meta.get("algo", "gail")))
+        env = meta.get("env") or {}
+        rate = tuple((k, env[k]) for k in ("control_dt", "decision_ticks") if env.get(k) is not None)
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         raise CosurgeonError(f"checkpoint {d} is corrupt ({type(exc).__name__}: {exc})") from None
     check_checkpoint_format({"format": fmt}, d / "checkpoint.json")
-    return normalizer, name
+    return normalizer, name, rate
 
 
 #: Version tag of the training checkpoint that :func:`train_gail` writes (``format`` in ``checkpoint.json`` and

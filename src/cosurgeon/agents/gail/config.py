@@ -9,11 +9,14 @@ from typing import Any
 
 from cosurgeon.errors import ConfigError
 
-__all__ = ["REWARD_FORMS", "TGAIL_RULES", "VARIANTS", "GAILConfig"]
+__all__ = ["REWARD_FORMS", "SUCCESS_RULES", "TGAIL_RULES", "VARIANTS", "GAILConfig"]
 
 VARIANTS: tuple[str, ...] = ("gail", "random-gail", "tgail")
 #: tGAIL start-selection rules (see :class:`TransverseStarts`).
 TGAIL_RULES: tuple[str, ...] = ("argmax", "argmax-batch", "prioritised")
+
+#: What a training episode's success is (:attr:`GAILConfig.success`).
+SUCCESS_RULES: tuple[str, ...] = ("clean", "placed")
 
 #: The generator's reward from the discriminator (:attr:`GAILConfig.reward_form`).
 REWARD_FORMS: tuple[str, ...] = ("gail", "logit")
@@ -130,6 +133,11 @@ class GAILConfig:
     """tGAIL with randomised obstacle poses: each grid start point is a candidate at this many obstacle poses (the
     nominal one and opposite corners of :data:`~cosurgeon.sim.scene.OBSTACLE_POSE_RANGE`), so the worst-start set
     spans obstacle configurations. Trajectory candidates keep their demonstration's pose."""
+    success: str = "clean"
+    """What counts as a success in training: ``clean`` (the paper's definition: placed on the goal peg with no
+    failure event on the way), for tGAIL's failure rates, the training curve and the kept-policy selection; ``placed``
+    (on the goal peg, failures or not, the rule until 2026-12-20 except at the physical obstacle, where the evaluation
+    counted clean successes)."""
     target_kl: float | None = None
     """Late-collapse remedy (off by default): PPO's ``target_kl``; an update stops its epochs early once the
     approximate KL divergence from the rollout's policy exceeds 1.5 times this, which bounds how far one noisy update
@@ -144,6 +152,8 @@ class GAILConfig:
             raise ConfigError(f"features must be 'task' or 'raw', not {self.features!r}")
         if self.disc_grad_penalty < 0 or self.bc_reg_steps < 0 or self.disc_replay < 0 or self.contact_penalty < 0:
             raise ConfigError("disc_grad_penalty, bc_reg_steps, disc_replay and contact_penalty must be >= 0")
+        if self.success not in SUCCESS_RULES:
+            raise ConfigError(f"success must be one of {', '.join(SUCCESS_RULES)}, not {self.success!r}")
         if self.reward_form not in REWARD_FORMS:
             raise ConfigError(f"reward_form must be one of {', '.join(REWARD_FORMS)}, not {self.reward_form!r}")
         if self.tgail_obstacle_poses < 1:

@@ -127,9 +127,14 @@ def _vec_reward_wrapper() -> type:
         """Replaces the env reward with the discriminator's (``-log(1 - D(s, a))`` by default, see
         :attr:`GAILConfig.reward_form`) plus the absorbing-state bonus on termination."""
 
-        def __init__(self, venv: Any, disc: Discriminator, gamma: float, contact_penalty: float = 0.0) -> None:
+        def __init__(
+            self, venv: Any, disc: Discriminator, gamma: float, contact_penalty: float = 0.0, clean: bool = False
+        ) -> None:
             super().__init__(venv)
             self.disc, self.gamma, self.contact_penalty = disc, gamma, float(contact_penalty)
+            #: A finished episode succeeded only without a failure event on the way (``GAILConfig.success="clean"``).
+            self.clean = bool(clean)
+            self._failed = np.zeros(venv.num_envs, dtype=bool)
             self._obs: Any = None
             self._act: NDArray[np.float32] | None = None
             self.finished: list[tuple[int, bool]] = []  # (start id, success) of episodes that ended
@@ -151,8 +156,11 @@ def _vec_reward_wrapper() -> type:
             for i, (done, info) in enumerate(zip(dones, infos, strict=True)):
                 if self.contact_penalty and any(e["kind"] in _CONTACT_EVENTS for e in info.get("events", ())):
                     r[i] -= self.contact_penalty
+                if info.get("failure"):
+                    self._failed[i] = True
                 if done:
-                    success = bool(info.get("is_success", False))
+                    success = bool(info.get("is_success", False)) and not (self.clean and self._failed[i])
+                    self._failed[i] = False
                     self.finished.append((int(info.get("start_id", -1)), success))
                     if not info.get("TimeLimit.truncated", False):  # terminated: success (or a failure stop)
                         r[i] += self.gamma / (1.0 - self.gamma) * absorbing

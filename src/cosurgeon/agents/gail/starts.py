@@ -34,10 +34,15 @@ __all__ = [
 ]
 
 
-def _start_from_obs(obs: NDArray[np.floating]) -> dict[str, Any]:
-    """Reset options that recreate the state of observation ``obs`` (tool pose, and the block held or on its peg)."""
+def _start_from_obs(
+    obs: NDArray[np.floating], target_of: Callable[[NDArray[np.floating]], str] | None = None
+) -> dict[str, Any]:
+    """Reset options that recreate the state of observation ``obs`` (tool pose, and the block held or on its peg);
+    with ``target_of`` (an env with ``target="random"``), also the target peg the observation's goal shows."""
     tip = [float(v) for v in obs[OBS_LAYOUT["tip_pos"]]]
     opts: dict[str, Any] = {"tip_pos": tip, "tip_yaw": float(obs[OBS_LAYOUT["tip_yaw"]][0])}
+    if target_of is not None:
+        opts["target"] = target_of(obs)
     if obs[OBS_LAYOUT["grasped"]][0] > 0.5:
         opts["grasped"] = True
     if len(obs) > OBS_DIM and obs[23] > 0.5:  # a version 2 observation with a physical obstacle: keep its pose
@@ -107,11 +112,13 @@ class TransverseStarts(StartStates):
         is_clear: Callable[..., bool] | None = None,
         batch: int = 1,
         obstacle_poses: Sequence[Sequence[float]] = (),
+        target_of: Callable[[NDArray[np.floating]], str] | None = None,
+        targets: Sequence[str] = (),
     ) -> None:
         self.candidates: list[dict[str, Any]] = []
         for t in trajectories:
             for k in range(0, len(t), max(1, stride)):
-                self.candidates.append(_start_from_obs(t.observations[k]))
+                self.candidates.append(_start_from_obs(t.observations[k], target_of))
         lo, hi = np.asarray(start_low, dtype=np.float64), np.asarray(start_high, dtype=np.float64)
         axes = [np.linspace(lo[i], hi[i], grid[i]) for i in range(3)]
         n_yaw = grid[3] if len(grid) > 3 else 1
@@ -120,7 +127,10 @@ class TransverseStarts(StartStates):
             p = np.array([x, y, z])
             if not obstacle_poses:
                 if is_clear is None or is_clear(p):
-                    self.candidates.extend({"tip_pos": p.tolist(), "tip_yaw": float(w)} for w in yaws)
+                    grid_point = [{"tip_pos": p.tolist(), "tip_yaw": float(w)} for w in yaws]
+                    if targets:  # a goal-conditioned run: every grid point at every target
+                        grid_point = [dict(c, target=g) for g in targets for c in grid_point]
+                    self.candidates.extend(grid_point)
                 continue
             for pose in obstacle_poses:  # obstacle_poses: the worst-start set spans obstacle configurations
                 if is_clear is None or is_clear(p, pose):
@@ -208,6 +218,11 @@ class SelectorContext:
     ``(x, y, yaw)`` given as a second argument (valid only while the selector is built)."""
     obstacle_poses: list[list[float]] = field(default_factory=list)
     """Obstacle poses ``(x, y, yaw)`` that tGAIL's grid candidates span; empty when the obstacle does not move."""
+    target_of: Callable[[NDArray[np.floating]], str] | None = None
+    """For an env with ``target="random"`` (a goal-conditioned agent): the target peg an observation's goal shows,
+    so that a start taken from a trajectory keeps its target; None otherwise."""
+    targets: tuple[str, ...] = ()
+    """The targets tGAIL's grid candidates span (both pegs for a goal-conditioned agent); empty: the env's own."""
 
 
 def _demo_starts(ctx: SelectorContext) -> StartStates:
@@ -231,6 +246,8 @@ def _transverse_starts(ctx: SelectorContext) -> StartStates:
         is_clear=ctx.is_clear,
         batch=c.n_envs,
         obstacle_poses=ctx.obstacle_poses,
+        target_of=ctx.target_of,
+        targets=ctx.targets,
     )
 
 
@@ -273,6 +290,18 @@ def make_selector(trajectories: Sequence[Trajectory], config: GAILConfig, env_kw
     poses: list[list[float]] = []
     if probe.obstacle_poses == "random":
         poses = tgail_obstacle_poses(probe.layout, config.tgail_obstacle_poses)
+    target_of: Callable[[NDArray[np.floating]], str] | None = None
+    targets: tuple[str, ...] = ()
+    if probe.target_choice == "random":
+        from cosurgeon.envs.peg_transfer import TARGETS
+
+        goals = {t: probe.goal_position(t) for t in TARGETS}
+
+        def target_of(obs: NDArray[np.floating]) -> str:
+            goal = np.asarray(obs[OBS_LAYOUT["goal_pos"]], dtype=np.float64)
+            return min(goals, key=lambda t: float(np.linalg.norm(goals[t] - goal)))
+
+        targets = TARGETS
     try:
         ctx = SelectorContext(
             trajectories,
@@ -281,6 +310,8 @@ def make_selector(trajectories: Sequence[Trajectory], config: GAILConfig, env_kw
             probe.start_high.tolist(),
             is_clear=is_clear,
             obstacle_poses=poses,
+            target_of=target_of,
+            targets=targets,
         )
         return SELECTORS[config.variant](ctx)
     finally:

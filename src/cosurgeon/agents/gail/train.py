@@ -52,15 +52,23 @@ def _eval_seeds(seed: int, n: int) -> list[int]:
 
 
 def evaluate_policy(
-    policy: Policy, env_kwargs: dict[str, Any], starts: Sequence[dict[str, Any] | None], seeds: Sequence[int]
+    policy: Policy,
+    env_kwargs: dict[str, Any],
+    starts: Sequence[dict[str, Any] | None],
+    seeds: Sequence[int],
+    clean: bool | None = None,
 ) -> float:
-    """Fraction of episodes that succeed from the given (options, seed) starts; with the physical obstacle, that
-    succeed without a failure event (the paper's success: "a transfer without failures")."""
+    """Fraction of episodes that succeed from the given (options, seed) starts.
+
+    ``clean=True`` counts a success only without a failure event (the paper's success: "a transfer without
+    failures"); None (default) does so only with the physical obstacle, the rule of ``GAILConfig(success="placed")``.
+    """
     from cosurgeon.envs.peg_transfer import PegTransferEnv
     from cosurgeon.envs.rollout import rollout
 
     env = PegTransferEnv(**env_kwargs)
-    clean = env.obstacle == "physical"  # at the obstacle a success counts only without a collision (the paper's)
+    if clean is None:
+        clean = env.obstacle == "physical"  # at the obstacle a success counts only without a collision
     ok = 0
     for o, s in zip(starts, seeds, strict=True):
         res = rollout(env, policy, seed=s, options=o)
@@ -162,7 +170,7 @@ def _environments(
     selector = make_selector(trajectories, config, train_kwargs)
     venv = make_vec_env(train_kwargs, selector, normalizer, config.n_envs, seed)
     disc = Discriminator(normalizer.dim, 5, config.disc_hidden, config.disc_lr, seed, config.reward_form)
-    rew_env = _vec_reward_wrapper()(venv, disc, config.gamma, config.contact_penalty)
+    rew_env = _vec_reward_wrapper()(venv, disc, config.gamma, config.contact_penalty, config.success == "clean")
     ppo_env = rew_env
     if config.reward_norm:
         with optional_imports("learn", what="GAIL training"):
@@ -242,12 +250,13 @@ def _evaluate_and_save(run: _Run, rollout: Rollout, stats: dict[str, float], ite
     config, state, model, out = run.config, run.state, run.model, run.out
     agent = GAILPolicy.from_model(model, run.normalizer, config.variant)
     eval_starts: list[dict[str, Any] | None] = [None] * len(run.eval_seeds)
+    clean = True if config.success == "clean" else None
     row = {
         "iteration": state.iteration,
         "timesteps": state.iteration * (config.n_envs * config.n_steps),
         "seconds": state.elapsed_before + time.perf_counter() - run.started,
-        "success_demo_start": evaluate_policy(agent, run.env_kwargs, run.demo_start, [run.seed]),
-        "success_random": evaluate_policy(agent, run.env_kwargs, eval_starts, run.eval_seeds),
+        "success_demo_start": evaluate_policy(agent, run.env_kwargs, run.demo_start, [run.seed], clean),
+        "success_random": evaluate_policy(agent, run.env_kwargs, eval_starts, run.eval_seeds, clean),
         "train_success": rollout.success_rate,
         "episodes": len(rollout.finished),
         **stats,
