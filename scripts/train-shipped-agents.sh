@@ -1,72 +1,111 @@
 #!/usr/bin/env bash
-# Trains the default agents shipped in src/cosurgeon/agents/pretrained/, with the project's own commands and seed 0,
-# and copies the files an agent needs (not the resume state) into the package. Usage:
-#   scripts/train-shipped-agents.sh [WORKDIR]        (default runs/shipped; about 15 minutes on 2 cores)
+# Trains the agents shipped in src/cosurgeon/agents/pretrained/ with the project's own commands, the current defaults
+# and seed 0, and copies the files an agent needs (not the resume state) into the package. Usage:
+#   scripts/train-shipped-agents.sh [WORKDIR] [NAME ...]    (default runs/shipped and every agent; about 25 minutes
+#                                                            on 2 cores for all seven)
+# `cosurgeon train` is deterministic for a given machine and package versions: rerunning a line below reproduces
+# the shipped actor.npz bit for bit (tests/agents/test_shipped_reproduce.py checks it, marked slow).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W="${1:-runs/shipped}"
+shift || true
 C=".venv/bin/cosurgeon"
 DEST="src/cosurgeon/agents/pretrained"
 mkdir -p "$W"
-[ -f "$W/demos/demos.json" ] || $C demos record --n 10 --out "$W/demos" --seed 0
-[ -f "$W/demos-close/demos.json" ] || $C demos record --n 10 --target close --out "$W/demos-close" --seed 0
-[ -f "$W/demos-obstacle/demos.json" ] || \
-  $C demos record --n 10 --obstacle physical --obstacle-poses random --out "$W/demos-obstacle" --seed 0
-$C train maxent-irl --demos "$W/demos" --out "$W/maxent-irl" --seed 0
-# The shipped agents were trained with 4 BC steps per PPO update, the default before 2026-12-17 (now 64, which fixes
-# the late collapse; docs/learning.md); B keeps their setting so that this script reproduces their procedure.
-B="--set bc_reg_steps=4"
-# The three GAIL variants share the 2 cores; each is well under its 20-minute budget even so.
-for a in gail random-gail tgail; do
-  $C train "$a" --demos "$W/demos" --out "$W/$a" --seed 0 $B --resume > "$W/$a.log" 2>&1 &
+
+# name | demonstrations (cosurgeon demos record arguments) | learner
+MANIFEST=(
+  # The studies' agent: goal-conditioned tGAIL, both pegs, random starts, at the loop's rate (docs/learning.md).
+  "tgail|--n 60 --target random --random-starts --rate loop --seed 0|tgail"
+  # The obstacle-aware ablation, at the loop's rate: random starts around a physical obstacle at random poses.
+  "tgail-obstacle|--n 60 --obstacle physical --obstacle-poses random --random-starts --rate loop --seed 0|tgail"
+  # The paper's four learners as the paper trains them: 10 demonstrations to the far peg from one start, 10 Hz env.
+  "maxent-irl|--n 10 --seed 0|maxent-irl"
+  "gail|--n 10 --seed 0|gail"
+  "random-gail|--n 10 --seed 0|random-gail"
+  "tgail-paper|--n 10 --seed 0|tgail"
+  # The paper's procedure for the close peg (the pair tgail-paper stands for in shared control).
+  "tgail-close|--n 10 --target close --seed 0|tgail"
+)
+
+SELECTED=("$@")
+# Whether NAME is to be trained: every agent when no NAME was given.
+selected() {
+  [ ${#SELECTED[@]} -eq 0 ] && return 0
+  local x
+  for x in "${SELECTED[@]}"; do [ "$x" = "$1" ] && return 0; done
+  return 1
+}
+
+demos_dir() { echo "$W/demos-$(echo "$1" | tr -c 'a-z0-9' '_' | cut -c1-60)"; }
+train_one() {
+  local name="$1" demos_args="$2" learner="$3"
+  # --resume: an interrupted run goes on, a finished one is kept as it is.
+  $C train "$learner" --demos "$(demos_dir "$demos_args")" --out "$W/$name" --seed 0 --resume > "$W/$name.log" 2>&1
+}
+
+# The demonstrations first, one set at a time (several agents share a set).
+for entry in "${MANIFEST[@]}"; do
+  IFS='|' read -r name demos_args learner <<< "$entry"
+  selected "$name" || continue
+  d="$(demos_dir "$demos_args")"
+  [ -f "$d/demos.json" ] || $C demos record $demos_args --out "$d" > /dev/null
+done
+# Then the training, two at a time (one PyTorch thread each) on the 2 cores.
+running=0
+for entry in "${MANIFEST[@]}"; do
+  IFS='|' read -r name demos_args learner <<< "$entry"
+  selected "$name" || continue
+  train_one "$name" "$demos_args" "$learner" &
+  running=$((running + 1))
+  if [ "$running" -ge 2 ]; then wait -n; running=$((running - 1)); fi
 done
 wait
-# tGAIL for the close peg, which the dVRK study's close-peg trials use, and the obstacle-aware tGAIL (the ablation of
-# docs/learning.md: version 2 observations, demonstrations around a physical obstacle at random poses), side by side.
-$C train tgail --demos "$W/demos-close" --out "$W/tgail-close" --seed 0 $B --resume > "$W/tgail-close.log" 2>&1 &
-$C train tgail --demos "$W/demos-obstacle" --out "$W/tgail-obstacle" --seed 0 $B --resume > "$W/tgail-obstacle.log" 2>&1 &
-wait
+
 # Only plain weights and JSON are shipped (actor.npz, policy.npz, *.json): SB3's zips are pickles and stay in the run
-# directory for --resume. A run trained before `cosurgeon train` wrote actor.npz is converted first (our own run).
-for a in gail random-gail tgail tgail-close tgail-obstacle; do
-  [ -f "$W/$a/actor.json" ] || .venv/bin/python -m cosurgeon.agents.export "$W/$a"
-done
-for a in maxent-irl gail random-gail tgail tgail-close tgail-obstacle; do
-  mkdir -p "$DEST/$a"
-  rm -f "$DEST/$a/policy.zip"
+# directory for --resume.
+for entry in "${MANIFEST[@]}"; do
+  IFS='|' read -r name demos_args learner <<< "$entry"
+  [ -f "$W/$name/checkpoint.json" ] || continue
+  selected "$name" || continue
+  mkdir -p "$DEST/$name"
+  rm -f "$DEST/$name"/*.npz "$DEST/$name"/*.json
   for f in checkpoint.json normalizer.json actor.json actor.npz policy.npz; do
-    if [ -f "$W/$a/$f" ]; then cp "$W/$a/$f" "$DEST/$a/"; fi
+    if [ -f "$W/$name/$f" ]; then cp "$W/$name/$f" "$DEST/$name/"; fi
   done
+  printf '%s\n' "$demos_args" > "$DEST/$name/.demos-args"
 done
 .venv/bin/python - "$DEST" <<'PY'
 import json, sys
 from pathlib import Path
 for d in sorted(Path(sys.argv[1]).iterdir()):
-    if not (d / "checkpoint.json").is_file():
+    args = d / ".demos-args"
+    if not (d / "checkpoint.json").is_file() or not args.is_file():
         continue
     m = json.loads((d / "checkpoint.json").read_text())
     secs = m.get("train_seconds", m.get("train_time_s", 0.0))
     lines = [
         f"# Shipped agent: {d.name}",
         "",
-        "Trained by the project's own command (scripts/train-shipped-agents.sh), on the 2-core development machine:",
+        "Trained by the project's own commands (scripts/train-shipped-agents.sh), with the defaults of the commit",
+        "that shipped it, on the 2-core development machine:",
         "",
         "```bash",
-        "cosurgeon demos record --n 10 --out DEMOS --seed 0"
-        + (" --target close" if d.name.endswith("-close") else "")
-        + (" --obstacle physical --obstacle-poses random" if d.name.endswith("-obstacle") else ""),
+        f"cosurgeon demos record {args.read_text().strip()} --out DEMOS",
         "cosurgeon " + " ".join(
             {"--demos": "DEMOS", "--out": "OUT"}.get(prev, a) for prev, a in zip(["", *m["argv"]], m["argv"])
         ),
         "```",
         "",
         f"- seed: {m['seed']}; created {m['created_utc']}; training time {secs:.0f} s",
+        f"- env: {json.dumps(m.get('env', {}))}",
     ]
     if "best_score" in m:
-        kept = m.get("agent", "").replace("policy.zip", "actor.npz")  # runs from before actor.npz named the zip
-        lines.append(f"- kept policy: {kept}; its evaluation success on 40 seeded random starts: "
-                     f"{m['best_score']:.3f}; steps trained: {m.get('timesteps')}")
+        rule = m.get("config", {}).get("success", "placed")
+        lines.append(f"- kept policy: actor.npz, the best evaluated policy; its success ({rule}) on 40 seeded random "
+                     f"starts: {m['best_score']:.3f}; steps trained: {m.get('timesteps')}")
     lines.append(f"- versions: {', '.join(f'{k} {v}' for k, v in m['versions'].items())}")
     (d / "README.md").write_text("\n".join(lines) + "\n")
+    args.unlink()
     print("wrote", d / "README.md")
 PY

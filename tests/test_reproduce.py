@@ -22,7 +22,7 @@ def test_quick_reproduce_end_to_end_and_resume(tmp_path: Path) -> None:
     assert "report:" in done.stdout
     rec = json.loads((out / "reproduce.json").read_text())
     assert rec["config"]["quick"] and rec["seed"] == 0 and "mujoco" in rec["versions"]
-    assert set(rec["generalization"]) == {"expert", "maxent-irl", "gail", "random-gail", "tgail"}
+    assert set(rec["generalization"]) == {"expert", "maxent-irl", "gail", "random-gail", "tgail-paper"}
     assert rec["generalization"]["expert"]["successes"] == rec["generalization"]["expert"]["n"] == 40
     for db in ("study-simulation.db", "study-dvrk.db"):
         assert study_status(out / db)["complete"]

@@ -146,10 +146,12 @@ def _b64(path: Path) -> str:
 def _agents(
     out: Path, cfg: ReproduceConfig, demos: Path, say: Callable[[str], None], backend: Backend
 ) -> dict[str, str]:
-    """name -> agent spec (a shipped name or a checkpoint directory), for the four learners and ``tgail-close``."""
-    from cosurgeon.agents.registry import load_policy, resolve_agent
+    """shipped name -> agent spec (the shipped name, or with ``retrain`` a checkpoint directory): the paper's four
+    learners (:data:`~cosurgeon.agents.registry.PAPER_AGENTS`), ``tgail-close`` and the studies' goal-conditioned
+    ``tgail``."""
+    from cosurgeon.agents.registry import PAPER_AGENTS, load_policy, resolve_agent
 
-    names = (*_LEARNERS, "tgail-close")
+    names = (*(PAPER_AGENTS[n] for n in _LEARNERS), "tgail-close", "tgail")
     if not cfg.retrain:
         for name in names:
             resolve_agent(name)  # a build without shipped agents says so, and how to train them
@@ -163,6 +165,12 @@ def _agents(
     close_demos = out / "demos-close"
     if not (close_demos / "demos.json").is_file():
         record_demos(close_demos, cfg.n_demos, "close", "none", cfg.seed, progress=True)
+    # The goal-conditioned tgail's demonstrations (scripts/train-shipped-agents.sh): both pegs, random starts, at the
+    # loop's rate; 6 per paper demonstration (60 by default).
+    both_demos = out / "demos-both-loop"
+    if not (both_demos / "demos.json").is_file():
+        record_demos(both_demos, 6 * cfg.n_demos, "random", "none", cfg.seed, random_starts=True, progress=True,
+                     rate="loop")  # fmt: skip
     specs: dict[str, str] = {}
     jobs: list[tuple[str, Any, GAILConfig, Path, dict[str, Any]]] = []
     for name in names:
@@ -172,13 +180,13 @@ def _agents(
         if meta.is_file() and json.loads(meta.read_text()).get("final", name == "maxent-irl"):
             say(f"{name}: reusing {ck}")
             continue
-        source = close_demos if name.endswith("-close") else demos
+        source = close_demos if name.endswith("-close") else both_demos if name == "tgail" else demos
         trajs = load_demos(source)
         if name == "maxent-irl":
             say(f"training {name} on {source} -> {ck}")
             train_maxent_irl(trajs, MaxEntIRLConfig(), cfg.seed).save(ck)
             continue
-        variant = name.removesuffix("-close")
+        variant = name.removesuffix("-close").removesuffix("-paper")
         gcfg = GAILConfig.quick(variant) if cfg.quick else GAILConfig(variant=variant)
         jobs.append((name, trajs, gcfg, ck, demos_env_kwargs(source)))
     if jobs:
@@ -204,7 +212,9 @@ def _generalization(
     from cosurgeon.agents.evaluation import write_generalization
 
     gdir = out / "generalization"
-    names = ["expert", *(specs[n] for n in _LEARNERS)]
+    from cosurgeon.agents.registry import PAPER_AGENTS
+
+    names = ["expert", *(specs[PAPER_AGENTS[n]] for n in _LEARNERS)]
     done = gdir / "generalization.json"
     if done.is_file():
         rec = json.loads(done.read_text())
@@ -372,10 +382,8 @@ def reproduce(out: Path, cfg: ReproduceConfig, say: Callable[[str], None] = prin
 
     t = step(5, f"dVRK study ({cfg.dvrk_participants} simulated participants, agent {cfg.dvrk_agent})")
     dvrk_db = out / "study-dvrk.db"
-    # The dVRK study has close and far targets: tGAIL there is the far-peg and the close-peg agent together.
+    # The dVRK study has close and far targets: the goal-conditioned tgail serves both.
     dvrk_spec = specs.get(cfg.dvrk_agent, cfg.dvrk_agent)
-    if cfg.retrain and cfg.dvrk_agent == "tgail":
-        dvrk_spec = f"{specs['tgail']}+{specs['tgail-close']}"
     dvrk = _study(dvrk_db, "dvrk", cfg.dvrk_participants, dvrk_spec, cfg, say)
     seconds["study_dvrk"] = time.perf_counter() - t
 
@@ -391,7 +399,9 @@ def reproduce(out: Path, cfg: ReproduceConfig, say: Callable[[str], None] = prin
     rdir = out / "report"
     reports = {"simulation": write_report(sim_db, rdir / "simulation"), "dvrk": write_report(dvrk_db, rdir / "dvrk")}
     seconds["report"] = time.perf_counter() - t
-    counts = {n: {"successes": r["successes"], "n": r["n"]} for n, r in gen["agents"].items()}
+    counts = {
+        n: {"successes": r["clean_successes"], "placed": r["successes"], "n": r["n"]} for n, r in gen["agents"].items()
+    }
     record = run_record("reproduce", dataclasses.asdict(cfg), cfg.seed, seconds=seconds, agents=specs,
                         generalization=counts, studies={"simulation": sim, "dvrk": dvrk}, predictions=predictions,
                         paper=PAPER, complete=True)  # fmt: skip
@@ -432,14 +442,15 @@ def _paper_time_dv(study: str, record: dict[str, Any]) -> str:
 
 
 def _generalization_rows(gen: dict[str, Any]) -> str:
-    """The generalisation table's rows: each agent's successful starts beside the paper's (Fig. 4)."""
+    """The generalisation table's rows: each agent's successes (placed without a failure, the paper's definition)
+    and placements beside the paper's successes (Fig. 4)."""
     esc = html.escape
     rows = []
     for name, r in gen["agents"].items():
         short = Path(name).name if "/" in name else name
-        paper = PAPER["generalization"]["successes"].get(short)
+        paper = PAPER["generalization"]["successes"].get(short.removesuffix("-paper"))
         rows.append(
-            f"<tr><td>{esc(short)}</td><td>{r['successes']} / {r['n']}</td>"
+            f"<tr><td>{esc(short)}</td><td>{r['clean_successes']} / {r['n']} (placed {r['successes']})</td>"
             f"<td>{'&ndash;' if paper is None else f'{paper} / 1000'}</td></tr>"
         )
     return "".join(rows)
@@ -531,7 +542,8 @@ columns are <b>human data from the paper</b>, shown for comparison only; nothing
 time per step [s]: {esc(timing)}</p>
 <h2>Generalisation test (Fig. 4)</h2>
 <img src="data:image/png;base64,{_b64(fig)}" style="max-width:100%">
-<table><tr><th>agent</th><th>ours: successful starts</th><th>paper</th></tr>{_generalization_rows(gen)}</table>
+<table><tr><th>agent</th><th>ours: successes without a failure (placed)</th><th>paper</th></tr>
+{_generalization_rows(gen)}</table>
 {"".join(blocks)}
 <h2>Software</h2><pre>{esc(json.dumps(record["versions"], indent=1))}</pre>
 <h2>Configuration</h2><pre>{esc(json.dumps(cfg, indent=1))}</pre>

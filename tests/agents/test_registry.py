@@ -110,8 +110,8 @@ def test_a_rewritten_checkpoint_is_read_again(tmp_path: Path) -> None:
 def test_goal_dispatch_places_each_agent_at_the_goal_it_was_trained_for() -> None:
     from cosurgeon.envs.peg_transfer import PegTransferEnv
 
-    agent = goal_dispatch(["tgail", "tgail-close"])
-    assert agent.name == "tgail+tgail-close"
+    agent = goal_dispatch(["tgail-paper", "tgail-close"])
+    assert agent.name == "tgail-paper+tgail-close"
     for i, target in enumerate(("far", "close")):
         env = PegTransferEnv(target=target)
         obs, _ = env.reset(seed=4)
@@ -127,8 +127,8 @@ def test_goal_dispatch_needs_checkpoints_that_record_their_target() -> None:
 
 def test_shared_control_agent_per_spec() -> None:
     cfg = SharedControlConfig()
-    tgail = shared_control_agent("tgail", cfg)
-    assert isinstance(tgail, GoalDispatchPolicy) and tgail.name == "+".join(PER_TARGET["tgail"])
+    tgail = shared_control_agent("tgail-paper", cfg)
+    assert isinstance(tgail, GoalDispatchPolicy) and tgail.name == "+".join(PER_TARGET["tgail-paper"])
     joined = shared_control_agent("gail+tgail-close", cfg)
     assert isinstance(joined, GoalDispatchPolicy) and joined.name == "gail+tgail-close"
     single = shared_control_agent("gail", cfg)

@@ -99,3 +99,50 @@ def test_cli_bench_backend_side_by_side() -> None:
     assert proc.returncode == 0, proc.stderr
     rec = json.loads(proc.stdout)
     assert set(rec["backends"]) == {"local", "ray"} and rec["identical"] is True and rec["ratio_total"] > 0
+
+
+def _children(pid: int) -> dict[int, str]:
+    """Every process below ``pid``: pid -> command line."""
+    out: dict[int, str] = {}
+    todo = [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            kids = Path(f"/proc/{p}/task/{p}/children").read_text().split()
+        except OSError:
+            continue
+        for k in map(int, kids):
+            try:
+                out[k] = Path(f"/proc/{k}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            except OSError:
+                continue
+            todo.append(k)
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_a_dead_raylet_leaves_nothing_of_ray_on_stdout_under_json(tmp_path: Path) -> None:
+    """With --json, stdout holds the one JSON object and nothing else: when the raylet dies mid-run, Ray's own log
+    lines go to stderr, stdout stays empty, and the error is one line that says how to resume."""
+    cmd = [sys.executable, "-m", "cosurgeon.cli.main", "evaluate", "generalization", "--agents", "expert"]
+    cmd += ["--n-starts", "400", "--backend", "ray", "--workers", "2", "--out", str(tmp_path), "--json"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        raylet = None
+        while raylet is None and time.monotonic() < deadline and proc.poll() is None:
+            kids = _children(proc.pid)
+            workers = [p for p, c in kids.items() if "default_worker" in c]
+            raylet = next((p for p, c in kids.items() if "raylet" in c and "default_worker" not in c), None)
+            if raylet is not None and not workers:
+                raylet = None  # not working yet
+            time.sleep(0.5)
+        assert raylet is not None, "no raylet with workers appeared"
+        os.kill(raylet, signal.SIGKILL)
+        out, err = proc.communicate(timeout=180)
+    finally:
+        proc.kill()
+    assert proc.returncode != 0
+    assert out.strip() == "", out[:2000]
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("error:"), err[-2000:]

@@ -17,6 +17,7 @@ from cosurgeon.agents.weights import file_stamp
 from cosurgeon.errors import CosurgeonError
 
 __all__ = [
+    "PAPER_AGENTS",
     "PER_TARGET",
     "PRETRAINED_DIR",
     "SCENE_AWARE",
@@ -24,30 +25,56 @@ __all__ = [
     "GoalDispatchPolicy",
     "SceneDispatchPolicy",
     "StepBudget",
+    "at_loop_rate",
     "goal_dispatch",
     "load_policy",
     "resolve_agent",
     "shared_control_agent",
 ]
 
-#: Names of the agents shipped inside the package (``cosurgeon/agents/pretrained/NAME``). The four learners are
-#: trained for the far peg, as in the paper's generalisation test; ``tgail-close`` is tGAIL trained the same way on
-#: demonstrations to the close peg, for the dVRK study's close-peg trials. ``tgail-obstacle`` is the obstacle-aware
-#: ablation: tGAIL trained on version 2 observations (with the obstacle's pose) from demonstrations that detour around
-#: a physical obstacle at randomised poses (``docs/learning.md``).
-SHIPPED: tuple[str, ...] = ("maxent-irl", "gail", "random-gail", "tgail", "tgail-close", "tgail-obstacle")
+#: Names of the agents shipped inside the package (``cosurgeon/agents/pretrained/NAME``).
+#:
+#: - ``tgail`` is the agent the studies use: tGAIL, goal-conditioned (one agent for both pegs: the goal is in the
+#:   observation), trained at the shared-control loop's rate (50 Hz ticks, each decision held for five:
+#:   ``PegTransferEnv(decision_ticks=5)``) on demonstrations to both pegs from random starts.
+#: - ``maxent-irl``, ``gail``, ``random-gail`` and ``tgail-paper`` are the paper's four learners as the paper trains
+#:   them: 10 demonstrations to the far peg from one shared start, in the 10 Hz env, for the generalisation test
+#:   (Fig. 4) and the training curves (Fig. 2). ``tgail-close`` is ``tgail-paper``'s procedure on demonstrations to the
+#:   close peg (the per-peg pair ``tgail-paper`` stands for in shared control, :data:`PER_TARGET`).
+#: - ``tgail-obstacle`` is the obstacle-aware ablation: tGAIL on version 2 observations (with the obstacle's pose),
+#:   from demonstrations that detour around a physical obstacle at randomised poses (``docs/learning.md``).
+SHIPPED: tuple[str, ...] = (
+    "tgail",
+    "maxent-irl",
+    "gail",
+    "random-gail",
+    "tgail-paper",
+    "tgail-close",
+    "tgail-obstacle",
+)
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
 
-#: Shipped names that, in shared control (:func:`shared_control_agent`), stand for one agent per goal peg: the dVRK
-#: study has close-peg and far-peg trials, and each shipped agent was trained for one peg. ``"tgail"`` there is the
-#: :class:`GoalDispatchPolicy` ``"tgail+tgail-close"``; :func:`load_policy` still gives the far-peg agent alone.
-PER_TARGET: dict[str, tuple[str, ...]] = {"tgail": ("tgail", "tgail-close")}
+#: The shipped agent that stands for each of the paper's learners in the paper's comparisons (Fig. 4, the sweep's
+#: reference): the learner's name, except tGAIL, whose paper-configured agent is ``tgail-paper``.
+PAPER_AGENTS: dict[str, str] = {
+    "maxent-irl": "maxent-irl",
+    "gail": "gail",
+    "random-gail": "random-gail",
+    "tgail": "tgail-paper",
+}
 
-#: Shipped names that, in shared control, stand for an obstacle-aware agent and its fallback: ``(aware, plain,
-#: close)``. On the far peg the aware agent acts when the scene has the physical obstacle and the plain one otherwise
-#: (:class:`SceneDispatchPolicy`); the close peg gets ``close``. So ``"tgail-obstacle"`` in a study differs from
-#: ``"tgail"`` only in the far-peg trials with the physical obstacle.
-SCENE_AWARE: dict[str, tuple[str, str, str]] = {"tgail-obstacle": ("tgail-obstacle", "tgail", "tgail-close")}
+#: Shipped names that, in shared control (:func:`shared_control_agent`), stand for one agent per goal peg: each of
+#: them was trained for one peg. ``"tgail-paper"`` there is the :class:`GoalDispatchPolicy`
+#: ``"tgail-paper+tgail-close"`` (the agent pair of the studies before the goal-conditioned ``tgail``);
+#: :func:`load_policy` still gives the far-peg agent alone.
+PER_TARGET: dict[str, tuple[str, ...]] = {"tgail-paper": ("tgail-paper", "tgail-close")}
+
+#: Shipped names that, in shared control, stand for an obstacle-aware agent and the agent it falls back on:
+#: ``(aware, plain)``. At the aware agent's goal peg (the far one) it acts when the scene has the physical obstacle,
+#: and ``plain`` acts otherwise and at the other peg (:class:`SceneDispatchPolicy` inside a
+#: :class:`GoalDispatchPolicy`). So ``"tgail-obstacle"`` in a study differs from ``"tgail"`` only in the far-peg
+#: trials with the physical obstacle.
+SCENE_AWARE: dict[str, tuple[str, str]] = {"tgail-obstacle": ("tgail-obstacle", "tgail")}
 
 
 def _load_gail(path: Path) -> Policy:
@@ -78,9 +105,17 @@ def resolve_agent(path_or_name: str | Path) -> Path:
         if not (p / "checkpoint.json").is_file():
             raise CosurgeonError(
                 f"the shipped agent {path_or_name!r} is not in this build; train it with "
-                f"`cosurgeon train {str(path_or_name).removesuffix('-close')} --demos DEMOS --out DIR` and pass DIR"
+                f"`cosurgeon train {_learner_of(str(path_or_name))} --demos DEMOS --out DIR` and pass DIR "
+                "(scripts/train-shipped-agents.sh has the exact commands)"
             )
     return p
+
+
+def _learner_of(name: str) -> str:
+    """The learner that trains a shipped agent (``tgail-paper`` -> ``tgail``)."""
+    for suffix in ("-close", "-paper", "-obstacle"):
+        name = name.removesuffix(suffix)
+    return name
 
 
 def load_policy(path_or_name: str | Path) -> Policy:
@@ -247,16 +282,52 @@ def _target_of(meta_file: str, stamp: tuple[int, int, int]) -> str:
         target = meta.get("env", {}).get("target") or meta.get("config", {}).get("target")
     except (OSError, ValueError, AttributeError) as exc:
         raise CosurgeonError(f"{meta_file} is corrupt ({exc}); train the agent again") from None
-    if target not in ("close", "far"):
+    if target not in ("close", "far", "random"):
         raise CosurgeonError(f"{path}: the checkpoint does not record its target peg; pass a single agent instead")
     return str(target)
 
 
-def goal_dispatch(specs: Sequence[str], name: str | None = None) -> GoalDispatchPolicy:
+def goal_dispatch(
+    specs: Sequence[str], name: str | None = None, config: StepBudget | None = None
+) -> GoalDispatchPolicy:
     """A :class:`GoalDispatchPolicy` over checkpoints or shipped names, each at the goal peg it was trained for;
-    named ``"A+B"`` after its parts unless ``name`` is given."""
-    pairs = [(_goal_of_target(_trained_target(resolve_agent(spec))), load_policy(spec)) for spec in specs]
+    named ``"A+B"`` after its parts unless ``name`` is given. With ``config`` (a loop), each part acts at its trained
+    rate in that loop (:func:`at_loop_rate`)."""
+    pairs = []
+    for spec in specs:
+        target = _trained_target(resolve_agent(spec))
+        if target == "random":
+            raise CosurgeonError(
+                f"{spec} is goal-conditioned (trained for both pegs): use it alone, not in an A+B pair"
+            )
+        pairs.append((_goal_of_target(target), at_loop_rate(load_policy(spec), config)))
     return GoalDispatchPolicy(pairs, name or "+".join(specs))
+
+
+def at_loop_rate(agent: Policy, config: StepBudget | None) -> Policy:
+    """``agent`` as the shared-control loop of ``config`` runs it: an agent trained at the loop's rate with an action
+    held over ``decision_ticks`` ticks (its ``rate``, :attr:`~cosurgeon.agents.gail.GAILPolicy.rate`) decides every
+    ``decision_ticks * control_dt`` seconds inside the loop, its command held in between
+    (:class:`~cosurgeon.envs.policy.HeldPolicy`); any other agent (the paper's, trained at 10 Hz, the scripted
+    expert) is returned as it is and asked every tick, as before.
+
+    Raises:
+        CosurgeonError: the agent's decision period is not a whole number of the loop's ticks.
+    """
+    rate = getattr(agent, "rate", None) or {}
+    ticks = rate.get("decision_ticks")
+    if config is None or not ticks:
+        return agent
+    from cosurgeon.envs.policy import HeldPolicy
+
+    period = float(rate.get("control_dt", config.control_dt)) * int(ticks)
+    n = period / config.control_dt
+    if abs(n - round(n)) > 1e-6 or round(n) < 1:
+        raise CosurgeonError(
+            f"the agent decides every {period:g} s, not a whole number of the loop's {config.control_dt:g} s ticks; "
+            "run the loop at a period that divides it (--set control_dt=...) or train the agent at the loop's rate"
+        )
+    return HeldPolicy(agent, round(n))
 
 
 @functools.cache
@@ -293,27 +364,34 @@ def shared_control_agent(spec: str, config: StepBudget) -> Policy:
     - ``"expert"`` is the obstacle-unaware scripted expert with its step sizes matched to the shared-control period:
       it stands in for an agent trained without obstacles.
     - ``"A+B"`` joins agents trained for different goal pegs: a :class:`GoalDispatchPolicy` named ``"A+B"``.
-    - A name of :data:`PER_TARGET` (``"tgail"``) is its per-target pair, exactly as if ``"tgail+tgail-close"`` had
-      been given: the returned :class:`GoalDispatchPolicy` is named so, and serves both targets of the dVRK study.
+    - A name of :data:`PER_TARGET` (``"tgail-paper"``) is its per-target pair, exactly as if
+      ``"tgail-paper+tgail-close"`` had been given: the returned :class:`GoalDispatchPolicy` is named so.
     - A name of :data:`SCENE_AWARE` (``"tgail-obstacle"``) is a :class:`GoalDispatchPolicy` whose far-peg agent is a
       :class:`SceneDispatchPolicy` (the obstacle-aware agent at the physical obstacle, the plain one elsewhere),
-      named ``"tgail-obstacle|tgail+tgail-close"``.
+      named ``"tgail-obstacle|tgail+tgail"``.
+    - An agent trained at the loop's rate (the goal-conditioned ``tgail``) decides every ``decision_ticks`` ticks,
+      its command held in between (:func:`at_loop_rate`); the paper's agents are asked every tick.
     - Anything else goes to :func:`load_policy` (a checkpoint directory or a shipped agent's name).
 
     Module-level, so ``functools.partial(shared_control_agent, spec)`` can be sent to worker processes.
     """
     if "+" in spec:
-        return goal_dispatch(spec.split("+"))
+        return goal_dispatch(spec.split("+"), config=config)
     if spec in PER_TARGET and not Path(spec).exists():
-        return goal_dispatch(PER_TARGET[spec])
+        return goal_dispatch(PER_TARGET[spec], config=config)
     if spec in SCENE_AWARE and not Path(spec).exists():
-        aware, plain, close = SCENE_AWARE[spec]
-        far = SceneDispatchPolicy({"physical": load_policy(aware)}, load_policy(plain), f"{aware}|{plain}")
+        aware, plain = SCENE_AWARE[spec]
+        aware_target = _trained_target(resolve_agent(aware))
+        plain_agent = at_loop_rate(load_policy(plain), config)
+        scene = SceneDispatchPolicy(
+            {"physical": at_loop_rate(load_policy(aware), config)}, plain_agent, f"{aware}|{plain}"
+        )
+        other = "close" if aware_target == "far" else "far"
         pairs: list[tuple[Sequence[float], Policy]] = [
-            (_goal_of_target(_trained_target(resolve_agent(plain))), far),
-            (_goal_of_target(_trained_target(resolve_agent(close))), load_policy(close)),
+            (_goal_of_target(aware_target), scene),
+            (_goal_of_target(other), plain_agent),
         ]
-        return GoalDispatchPolicy(pairs, f"{far.name}+{close}")
+        return GoalDispatchPolicy(pairs, f"{scene.name}+{plain}")
     if spec == "expert":
         import math
 
@@ -324,4 +402,4 @@ def shared_control_agent(spec: str, config: StepBudget) -> Policy:
             max_step=config.max_speed * config.control_dt,
             max_yaw_step=math.pi / 2 * config.control_dt,
         )
-    return load_policy(spec)
+    return at_loop_rate(load_policy(spec), config)

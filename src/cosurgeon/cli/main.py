@@ -17,7 +17,7 @@ import click
 from cosurgeon.cli.backend_options import backend_options
 from cosurgeon.cli.bench import bench
 from cosurgeon.cli.calibrate import calibrate_cmd, study_power_cmd, study_predict_cmd
-from cosurgeon.cli.common import OBSTACLES, TARGETS, emit_json
+from cosurgeon.cli.common import OBSTACLES, TARGETS, emit_json, json_only_stdout
 from cosurgeon.cli.demos import demos, expert
 from cosurgeon.cli.dvrk import dvrk
 from cosurgeon.cli.learn import compare, evaluate, sweep, train
@@ -205,7 +205,18 @@ study.add_command(study_compare_cmd)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``cosurgeon`` console script; returns the exit code."""
+    """Entry point of the ``cosurgeon`` console script; returns the exit code.
+
+    With ``--json``, stdout holds the command's one JSON object and nothing else (:func:`json_only_stdout`).
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    if "--json" in args:
+        with json_only_stdout():
+            return _main(args)
+    return _main(args)
+
+
+def _main(argv: list[str]) -> int:
     try:
         result = app.main(args=argv, prog_name="cosurgeon", standalone_mode=False)
         return int(result) if isinstance(result, int) else 0
