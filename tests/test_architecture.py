@@ -31,6 +31,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("study",),
     ("render", "bench"),
     ("reproduce",),
+    ("web",),
     ("cli",),
 )
 RANK = {pkg: i for i, layer in enumerate(LAYERS) for pkg in layer}

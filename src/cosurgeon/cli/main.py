@@ -24,6 +24,7 @@ from cosurgeon.cli.learn import compare, evaluate, sweep, train
 from cosurgeon.cli.registration import study_compare_cmd, study_preregister_cmd
 from cosurgeon.cli.study import study
 from cosurgeon.cli.trial import teleop, trial_cmd
+from cosurgeon.cli.web import web
 from cosurgeon.errors import CosurgeonError
 
 __all__ = ["app", "main"]
@@ -198,6 +199,7 @@ app.add_command(sweep)
 app.add_command(evaluate)
 app.add_command(dvrk)
 app.add_command(calibrate_cmd)
+app.add_command(web)
 study.add_command(study_power_cmd)
 study.add_command(study_predict_cmd)
 study.add_command(study_preregister_cmd)

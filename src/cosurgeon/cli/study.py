@@ -185,48 +185,53 @@ def study_run(
         raise click.UsageError("--registration is for a person on a crtk robot: add --participant N --robot crtk:<ARM>")
     if console_keys is not None and (participant is None or robot_spec == "sim"):
         raise click.UsageError("--console-keys is for a person on a crtk robot: add --participant N --robot crtk:<ARM>")
-    if participant is not None and robot_spec != "sim":
-        from cosurgeon.study.runner import study_status
-        from cosurgeon.trial.console import ConsoleQuitError
+    from cosurgeon.study.lock import study_lock
 
-        person = PersonOnRobot(robot_spec, scene, confirm_placement, console_keys, registration)
-        person.robot_kwargs()  # a missing, corrupt or foreign registration fails here, before anything is stored
-        try:
-            status = _run_person_on_robot(person, db_path, protocol, participant, seed, operator, make_agent, cfg,
-                                          agent, tlx)  # fmt: skip
-        except ConsoleQuitError as exc:  # the experimenter's choice, not an error
-            click.echo(f"{exc}; run the same command again to go on from it", err=True)
-            status = study_status(db_path)
-    elif operator == "simulated":
-        if participant is not None:
-            raise click.UsageError("--participant is for a person at a device; simulated studies use --participants")
-        be = None if backend == "local" else backend_from_options(backend, workers, address)
-        try:
-            study = StudyRunConfig(
-                get_protocol(protocol),
-                participants,
-                seed,
-                make_agent,
-                cfg,
-                agent_name=agent,
-                max_trials=max_trials,
-                progress=True,
-                workers=workers or DEFAULT_LOCAL_WORKERS,
-                agent_alone=agent_alone,
-                robot=robot_spec,
-                backend=be,
-                surgeons=factory,
-            )
-            status = run_study(db_path, study)
-        finally:
-            if be is not None:
-                be.close()
-    else:
-        if robot_spec != "sim":
-            raise click.UsageError("--robot is for simulated participants here; a person drives the simulator")
-        if participant is None:
-            raise click.UsageError(f"--operator {operator} runs one person: pass their id with --participant N")
-        status = _run_person_cli(db_path, protocol, participant, seed, operator, make_agent, cfg, agent, tlx)
+    with study_lock(db_path):  # a second `study run` or `web serve` on this database refuses, naming this one
+        if participant is not None and robot_spec != "sim":
+            from cosurgeon.study.runner import study_status
+            from cosurgeon.trial.console import ConsoleQuitError
+
+            person = PersonOnRobot(robot_spec, scene, confirm_placement, console_keys, registration)
+            person.robot_kwargs()  # a missing, corrupt or foreign registration fails here, before anything is stored
+            try:
+                status = _run_person_on_robot(person, db_path, protocol, participant, seed, operator, make_agent, cfg,
+                                              agent, tlx)  # fmt: skip
+            except ConsoleQuitError as exc:  # the experimenter's choice, not an error
+                click.echo(f"{exc}; run the same command again to go on from it", err=True)
+                status = study_status(db_path)
+        elif operator == "simulated":
+            if participant is not None:
+                raise click.UsageError(
+                    "--participant is for a person at a device; simulated studies use --participants"
+                )
+            be = None if backend == "local" else backend_from_options(backend, workers, address)
+            try:
+                study = StudyRunConfig(
+                    get_protocol(protocol),
+                    participants,
+                    seed,
+                    make_agent,
+                    cfg,
+                    agent_name=agent,
+                    max_trials=max_trials,
+                    progress=True,
+                    workers=workers or DEFAULT_LOCAL_WORKERS,
+                    agent_alone=agent_alone,
+                    robot=robot_spec,
+                    backend=be,
+                    surgeons=factory,
+                )
+                status = run_study(db_path, study)
+            finally:
+                if be is not None:
+                    be.close()
+        else:
+            if robot_spec != "sim":
+                raise click.UsageError("--robot is for simulated participants here; a person drives the simulator")
+            if participant is None:
+                raise click.UsageError(f"--operator {operator} runs one person: pass their id with --participant N")
+            status = _run_person_cli(db_path, protocol, participant, seed, operator, make_agent, cfg, agent, tlx)
     click.echo(
         f"{status['trials_completed']}/{status['trials_expected']} trials of {status['participants']} "
         f"participants in {db_path}" + (" (complete)" if status["complete"] else " (resume to continue)")

@@ -14,10 +14,10 @@ import dataclasses
 import os
 import sqlite3
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from cosurgeon.errors import CosurgeonError, optional_imports, require
 from cosurgeon.study.metrics import trial_metrics
@@ -64,6 +64,9 @@ class ParticipantRun:
         after_block: called with ``(participant, block_index, block)`` when a block is complete.
         parent_pid: stop when the process that started this worker has gone (after ``kill -9``), so that it cannot
             race a resumed run.
+        network: called with the trial's result when a trial has ended; its dict (a remote participant's measured
+            round-trip latency and dropped input frames, :data:`cosurgeon.study.storage.NETWORK_COLUMNS`) is stored
+            beside the trial in the same transaction. None (every local study): nothing more is stored.
     """
 
     study_seed: int
@@ -77,6 +80,7 @@ class ParticipantRun:
     before_trial: Callable[[int, TrialSpec], None] | None = None
     after_block: Callable[[int, int, Block], None] | None = None
     parent_pid: int | None = None
+    network: Callable[[TrialResult], Mapping[str, Any]] | None = None
 
     def stopped(self) -> bool:
         """The budget is spent, or the parent process has gone."""
@@ -220,7 +224,7 @@ def run_participant(
         write_trial_log(db.path.parent / log_rel, result)
         record = trial_record(participant, index, spec, tseed, result, log_rel, alone)
         try:
-            db.commit_trial(record, result.events)
+            db.commit_trial(record, result.events, None if run.network is None else run.network(result))
         except sqlite3.IntegrityError:
             continue  # another process stored this very trial (same seed, same result) first: carry on after it
         if run.budget is not None:

@@ -3,6 +3,11 @@
 ``cosurgeon study export`` writes :func:`export_trials`' CSV. Its columns are the stored trial columns
 (:meth:`cosurgeon.study.storage.StudyDB.trials`) and ``condition``, the task condition's short code
 (:func:`cosurgeon.study.protocol.condition_code`: ``co``, ``cw``, ``fo``, ``fw``).
+
+A study with remote trials (run from a browser, ``cosurgeon web serve``) has more columns after ``condition``:
+``remote`` (1 for a trial a remote participant ran, 0 otherwise) and that trial's network measurements
+(:data:`cosurgeon.study.storage.NETWORK_COLUMNS`: round-trip latency p50 and p99 [ms], dropped input frames, ticks on
+late input, ...; empty for a local trial). A study without remote trials is exported exactly as before.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ from cosurgeon.errors import ConfigError, CosurgeonError
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["PHASES", "export_trials", "trials_frame"]
+__all__ = ["PHASES", "export_frame", "export_trials", "label_remote", "trials_frame"]
 
 #: What ``phase`` may select: every trial, or one phase's.
 PHASES: tuple[str, ...] = ("all", "training", "test")
@@ -46,8 +51,24 @@ def trials_frame(rows: Sequence[Mapping[str, Any]], phase: str = "all") -> pd.Da
     return frame
 
 
-def export_trials(db_path: Path, csv_path: Path, phase: str = "all") -> int:
-    """Write the trials of the study database ``db_path`` (only ``phase``'s) to ``csv_path``; returns the rows written.
+def label_remote(frame: pd.DataFrame, network: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
+    """``frame`` (trial rows) with the ``remote`` column and the network measurements of its remote trials
+    (:meth:`cosurgeon.study.storage.StudyDB.network`); unchanged when ``network`` is empty (no remote trial)."""
+    import pandas as pd
+
+    from cosurgeon.study.storage import NETWORK_COLUMNS
+
+    if not network:
+        return frame
+    net = pd.DataFrame([{k: r[k] for k in ("participant", "trial_index", *NETWORK_COLUMNS)} for r in network])
+    net["remote"] = 1
+    out = frame.merge(net, on=["participant", "trial_index"], how="left")
+    out["remote"] = out["remote"].fillna(0).astype(int)
+    return out[[*frame.columns, "remote", *NETWORK_COLUMNS]]
+
+
+def export_frame(db_path: Path, phase: str = "all") -> pd.DataFrame:
+    """The export of the study database ``db_path``: its trials (only ``phase``'s), remote trials labelled.
 
     Raises:
         CosurgeonError: the database holds no trial yet.
@@ -56,9 +77,19 @@ def export_trials(db_path: Path, csv_path: Path, phase: str = "all") -> int:
 
     with StudyDB.open(db_path, create=False) as db:
         rows = db.trials()
+        network = db.network()
     if not rows:
         raise CosurgeonError(f"{db_path} holds no trials yet; run `cosurgeon study run --db {db_path}` first")
-    frame = trials_frame(rows, phase)
+    return label_remote(trials_frame(rows, phase), network)
+
+
+def export_trials(db_path: Path, csv_path: Path, phase: str = "all") -> int:
+    """Write the trials of the study database ``db_path`` (only ``phase``'s) to ``csv_path``; returns the rows written.
+
+    Raises:
+        CosurgeonError: the database holds no trial yet.
+    """
+    frame = export_frame(db_path, phase)
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     frame.to_csv(csv_path, index=False)
     return len(frame)

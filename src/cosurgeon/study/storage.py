@@ -16,6 +16,13 @@ Schema version 2:
 - ``events(participant, trial_index, time, kind, detail)``: every event of every stored trial.
 - ``questionnaires(participant, block, instrument, answers, created_utc)``: real answers only, entered by people;
   ``answers`` is JSON. :meth:`StudyDB.add_questionnaire` refuses simulated and unknown participants.
+- ``network(participant, trial_index, transport, ...)``: only for a trial a remote participant ran from a browser
+  (``cosurgeon web serve``, docs/web-study.md): the measured round-trip latency (p50, p99 [ms] and the number of
+  samples), the input frames received and dropped (sequence-number gaps), the ticks that ran on late input, the
+  server's tick time p99 [ms] and the frames sent; ``UNIQUE(participant, trial_index)``. Stored in the same
+  transaction as its trial. A trial with a row here is a *remote* trial (the export's and the report's label).
+  Added beside schema version 2 without changing it: an older database gets the empty table when it is opened, and
+  an older cosurgeon ignores it.
 
 Version 2 (this one) added ``placed``, ``hand_path`` and ``human_contribution`` and changed ``success`` from "placed"
 to "placed without failures". A version-1 database is refused with a one-line message, not migrated: its ``success``
@@ -40,7 +47,7 @@ from typing import Any
 from cosurgeon.errors import ConfigError, CosurgeonError
 from cosurgeon.study.records import TRIAL_COLUMNS, TrialRecord, trials_ddl
 
-__all__ = ["SCHEMA_VERSION", "TRIAL_COLUMNS", "StudyDB", "StudyDBError"]
+__all__ = ["NETWORK_COLUMNS", "SCHEMA_VERSION", "TRIAL_COLUMNS", "StudyDB", "StudyDBError"]
 
 SCHEMA_VERSION = 2
 
@@ -60,7 +67,26 @@ CREATE TABLE IF NOT EXISTS questionnaires (
     participant INTEGER NOT NULL, block INTEGER NOT NULL, instrument TEXT NOT NULL, answers TEXT NOT NULL,
     created_utc TEXT NOT NULL
 );
+CREATE TABLE IF NOT EXISTS network (
+    participant INTEGER NOT NULL, trial_index INTEGER NOT NULL, transport TEXT NOT NULL,
+    rtt_p50_ms REAL, rtt_p99_ms REAL, rtt_samples INTEGER NOT NULL, input_frames INTEGER NOT NULL,
+    dropped_frames INTEGER NOT NULL, late_ticks INTEGER NOT NULL, tick_p99_ms REAL, frames_sent INTEGER NOT NULL,
+    created_utc TEXT NOT NULL,
+    UNIQUE (participant, trial_index)
+);
 """
+
+#: The measured columns of the ``network`` table, in order (after participant, trial_index and transport).
+NETWORK_COLUMNS: tuple[str, ...] = (
+    "rtt_p50_ms",
+    "rtt_p99_ms",
+    "rtt_samples",
+    "input_frames",
+    "dropped_frames",
+    "late_ticks",
+    "tick_p99_ms",
+    "frames_sent",
+)
 
 
 class StudyDBError(CosurgeonError):
@@ -185,18 +211,39 @@ class StudyDB:
         rows = self.conn.execute(q + " ORDER BY participant, trial_index", args).fetchall()
         return [dict(zip(TRIAL_COLUMNS, r, strict=True)) for r in rows]
 
-    def commit_trial(self, record: TrialRecord | Mapping[str, Any], events: Sequence[Mapping[str, Any]]) -> None:
+    def commit_trial(
+        self,
+        record: TrialRecord | Mapping[str, Any],
+        events: Sequence[Mapping[str, Any]],
+        network: Mapping[str, Any] | None = None,
+    ) -> None:
         """Insert one trial and its events in a single transaction (the unit that survives a crash).
 
         ``record`` is the trial's :class:`~cosurgeon.study.records.TrialRecord`, or a row as :meth:`trials` reads
-        it (e.g. a synthetic one; :meth:`TrialRecord.from_row`). Its ``created_utc`` is set to now.
+        it (e.g. a synthetic one; :meth:`TrialRecord.from_row`). Its ``created_utc`` is set to now. ``network``: the
+        measurements of a remote trial (``transport`` and :data:`NETWORK_COLUMNS`), stored in the same transaction;
+        None (every local trial): none.
         """
         rec = record if isinstance(record, TrialRecord) else TrialRecord.from_row(record)
+        net_row = None
+        if network is not None:
+            missing = [c for c in ("transport", *NETWORK_COLUMNS) if c not in network]
+            if missing:
+                raise ConfigError(f"network measurements lack {', '.join(missing)}")
+            net_row = (
+                rec.participant,
+                rec.trial_index,
+                str(network["transport"]),
+                *(network[c] for c in NETWORK_COLUMNS),
+                _now(),
+            )
         with self.conn:
             self.conn.execute(
                 f"INSERT INTO trials ({', '.join(TRIAL_COLUMNS)}) VALUES ({', '.join('?' * len(TRIAL_COLUMNS))})",
                 dataclasses.replace(rec, created_utc=_now()).values(),
             )
+            if net_row is not None:
+                self.conn.execute(f"INSERT INTO network VALUES ({', '.join('?' * len(net_row))})", net_row)
             self.conn.executemany(
                 "INSERT INTO events VALUES (?, ?, ?, ?, ?)",
                 [
@@ -210,6 +257,17 @@ class StudyDB:
                     for e in events
                 ],
             )
+
+    def network(self, participant: int | None = None) -> list[dict[str, Any]]:
+        """The network measurements of remote trials (all, or one participant's), by participant and trial."""
+        cols = ("participant", "trial_index", "transport", *NETWORK_COLUMNS, "created_utc")
+        q = f"SELECT {', '.join(cols)} FROM network"
+        args: tuple[Any, ...] = ()
+        if participant is not None:
+            q += " WHERE participant = ?"
+            args = (participant,)
+        rows = self.conn.execute(q + " ORDER BY participant, trial_index", args).fetchall()
+        return [dict(zip(cols, r, strict=True)) for r in rows]
 
     # -------------------------------------------------------- questionnaires
     def questionnaire_block(self, participant: int, block: int) -> dict[str, Any]:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from cosurgeon.errors import CosurgeonError, optional_imports
+from cosurgeon.study.export import label_remote
 from cosurgeon.study.protocol import condition_code
 from cosurgeon.study.report.definitions import _DEFINITIONS, _INPUTS, _MODE_ORDER, BLOCK_DV, DVS
 from cosurgeon.study.report.figures import (
@@ -34,6 +35,7 @@ def _frame(db_path: Path) -> tuple[pd.DataFrame, dict[str, str], list[dict[str, 
     with StudyDB.open(db_path, create=False) as db:
         rows, meta = db.trials(), db.meta()
         questionnaires = db.questionnaires()  # people's only: the database refuses them for simulated participants
+        network = db.network()  # the remote trials' measurements (none in a local study)
     frame = pd.DataFrame(rows)
     if frame.empty:
         raise CosurgeonError(f"{db_path} holds no trials yet; run `cosurgeon study run --db {db_path}` first")
@@ -41,10 +43,31 @@ def _frame(db_path: Path) -> tuple[pd.DataFrame, dict[str, str], list[dict[str, 
     if frame.empty:
         raise CosurgeonError(f"{db_path} holds no test trials yet; resume the study with `cosurgeon study run`")
     frame["condition"] = [condition_code(t, o) for t, o in zip(frame["target"], frame["obstacle"], strict=True)]
+    frame = label_remote(frame, network)  # remote trials are analysed as every other trial, and labelled
     # A completion time exists only for a placed trial; the others are censored (NaN here, never the cap).
     frame["completion_time_raw"] = frame["completion_time"]
     frame["completion_time"] = frame["completion_time"].where(frame["placed"].astype(bool))
     return frame, meta, questionnaires
+
+
+def _remote_summary(frame: pd.DataFrame) -> dict[str, Any]:
+    """How many test trials (and participants) were remote, and their measured network quality."""
+    if "remote" not in frame:
+        return {"participants": 0, "test_trials": 0}
+    remote = frame[frame["remote"] == 1]
+
+    def stat(col: str, how: str) -> float | None:
+        values = remote[col].dropna()
+        return None if values.empty else float(getattr(values, how)())
+
+    return {
+        "participants": int(remote["participant"].nunique()),
+        "test_trials": len(remote),
+        "rtt_p50_ms_median": stat("rtt_p50_ms", "median"),
+        "rtt_p99_ms_max": stat("rtt_p99_ms", "max"),
+        "dropped_frames": int(remote["dropped_frames"].sum()),
+        "late_ticks": int(remote["late_ticks"].sum()),
+    }
 
 
 def _has_blocks(meta: dict[str, str]) -> bool:
@@ -190,6 +213,7 @@ def write_report(db_path: Path, out: Path) -> dict[str, Any]:
         "study": {k: (json.loads(v) if k in ("config", "versions") else v) for k, v in meta.items()},
         "participants": int(frame["participant"].nunique()),
         "test_trials": len(frame),
+        "remote": _remote_summary(frame),
         "definitions": _DEFINITIONS,
         "statistics": results,
         "table": table,

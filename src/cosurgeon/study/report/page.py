@@ -120,6 +120,23 @@ def _questionnaire_html(b64_questionnaire: list[str]) -> str:
     return "<p>No questionnaires: simulated participants answer none, and no person has filled one in.</p>"
 
 
+def _remote_html(remote: dict[str, Any]) -> str:
+    """A note on the remote (browser) trials, when there are any."""
+    if not remote.get("test_trials"):
+        return ""
+
+    def ms(v: Any) -> str:
+        return "-" if v is None else f"{v:.1f} ms"
+
+    return (
+        f"\n<p class=remote><b>Remote:</b> {remote['test_trials']} of these test trials, by {remote['participants']} "
+        "participants, were run from a browser (cosurgeon web serve), analysed as every other trial and labelled "
+        f"<code>remote</code> in the export. Round-trip latency: median p50 {ms(remote.get('rtt_p50_ms_median'))}, "
+        f"worst p99 {ms(remote.get('rtt_p99_ms_max'))}; {remote.get('dropped_frames', 0)} input frames dropped, "
+        f"{remote.get('late_ticks', 0)} ticks on late input (held, docs/web-study.md).</p>"
+    )
+
+
 def _html(report: dict[str, Any], b64_figures: list[str], b64_questionnaire: list[str]) -> str:
     esc = html.escape
     study = report["study"]
@@ -142,7 +159,7 @@ overflow-x:auto}} .note{{color:#666}}</style></head><body>
 <p>Protocol <b>{esc(str(study.get("protocol")))}</b>, study seed {esc(str(study.get("seed")))},
 {report["participants"]} participants, {report["test_trials"]} test trials. Created {
         esc(str(study.get("created_utc")))
-    }. Simulated participants give simulated results, not human data.</p>
+    }. Simulated participants give simulated results, not human data.</p>{_remote_html(report.get("remote", {}))}
 <h2>Definitions</h2><ul>{definitions}</ul>
 <h2>Figures</h2>{figures}
 <h2>Completion time, timeouts censored</h2>
