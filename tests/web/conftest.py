@@ -123,6 +123,15 @@ def web_study(tmp_path: Path) -> Iterator[WebStudy]:
     stop_server(study)
 
 
+@pytest.fixture(scope="module")
+def shared_web_study(tmp_path_factory: pytest.TempPathFactory) -> Iterator[WebStudy]:
+    """One server for a module's tests (each test invites its own participants)."""
+    pytest.importorskip("starlette", reason="needs the web extra: pip install 'cosurgeon[web]'")
+    study = start_server(tmp_path_factory.mktemp("web") / "study.db")
+    yield study
+    stop_server(study)
+
+
 @pytest.fixture
 def browser() -> Iterator[Any]:
     """Debian's headless Chromium through Debian's chromedriver (Selenium), with a fresh profile."""

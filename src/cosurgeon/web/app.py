@@ -32,7 +32,7 @@ import json
 import time
 from dataclasses import dataclass
 from importlib import resources
-from typing import Any
+from typing import Annotated, Any
 
 from cosurgeon.errors import ConfigError, CosurgeonError, optional_imports
 
@@ -108,7 +108,9 @@ class _Bucket:
         return True
 
 
-_CLIENT_MESSAGE: TypeAdapter[InputMessage | ReadyMessage] = TypeAdapter(InputMessage | ReadyMessage)
+_CLIENT_MESSAGE: TypeAdapter[InputMessage | ReadyMessage] = TypeAdapter(
+    Annotated[InputMessage | ReadyMessage, Field(discriminator="type")]
+)
 
 
 class _FormAnswers(BaseModel):
