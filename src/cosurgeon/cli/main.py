@@ -24,7 +24,7 @@ from cosurgeon.cli.learn import compare, evaluate, sweep, train
 from cosurgeon.cli.registration import study_compare_cmd, study_preregister_cmd
 from cosurgeon.cli.study import study
 from cosurgeon.cli.trial import teleop, trial_cmd
-from cosurgeon.cli.web import web
+from cosurgeon.cli.web import bench_web_cmd, web
 from cosurgeon.errors import CosurgeonError
 
 __all__ = ["app", "main"]
@@ -200,6 +200,7 @@ app.add_command(evaluate)
 app.add_command(dvrk)
 app.add_command(calibrate_cmd)
 app.add_command(web)
+bench.add_command(bench_web_cmd)
 study.add_command(study_power_cmd)
 study.add_command(study_predict_cmd)
 study.add_command(study_preregister_cmd)

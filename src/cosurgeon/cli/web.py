@@ -107,3 +107,44 @@ def web_invite(db_path: Path, base_url: str, n: int, as_json: bool) -> None:
         return
     for row in links:
         click.echo(f"participant {row['participant']}: {row['link']}")
+
+
+@click.command("web")
+@click.option("--n", "ns", default="1,2,4,8", show_default=True, help="Comma-separated numbers of simulated pages.")
+@click.option(
+    "--seconds", type=click.FloatRange(min=1.0), default=8.0, show_default=True, help="Length of each trial [s]."
+)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def bench_web_cmd(ns: str, seconds: float, as_json: bool) -> None:
+    """N simulated browser pages against a real study server: tick p99 vs the 20 ms budget, frames/s, round trip."""
+    require("starlette", "web", what="the web benchmark")
+    from cosurgeon.provenance import run_record
+    from cosurgeon.web.bench import bench_web
+
+    try:
+        counts = tuple(int(v) for v in ns.split(",") if v.strip())
+    except ValueError:
+        raise click.BadParameter(f"{ns!r} is not a comma-separated list of whole numbers", param_hint="--n") from None
+    if not counts or min(counts) < 1:
+        raise click.BadParameter("give numbers of pages of at least 1", param_hint="--n")
+    result = bench_web(counts, seconds)
+    record = run_record("bench web", {"n": list(counts), "seconds": seconds}, None, **result)
+    if as_json:
+        emit_json(record)
+        return
+    click.echo(f"{'N':>3} {'tick p50':>9} {'tick p99':>9} {'period p99':>11} {'frames/s min':>13} {'rtt p50':>8} "
+               f"{'rtt p99':>8} fits")  # fmt: skip
+    for r in result["rounds"]:
+
+        def ms(v: float | None) -> str:
+            return "-" if v is None else f"{v:.2f}"
+
+        click.echo(
+            f"{r['n']:>3} {ms(r['tick_p50_ms_median']):>9} {ms(r['tick_p99_ms_worst']):>9} "
+            f"{ms(r['period_p99_ms_worst']):>11} {r['frames_per_s_min']:>13.1f} {ms(r['rtt_p50_ms_median']):>8} "
+            f"{ms(r['rtt_p99_ms_worst']):>8} {'yes' if r['fits'] else 'no'}"
+        )
+    click.echo(
+        f"largest N within the {result['budget_ms']:.0f} ms budget: {result['largest_fitting_n']} "
+        f"({result['cpus']} CPUs, load average before {result['load_before']})"
+    )

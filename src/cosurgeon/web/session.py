@@ -283,6 +283,7 @@ class TrialSession:
                     end.update(
                         stored=True,
                         status=row["status"],
+                        mode=row["mode"],
                         placed=bool(row["placed"]),
                         success=bool(row["success"]),
                         completion_time=row["completion_time"],
