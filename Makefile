@@ -18,7 +18,7 @@ define venv_install
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q $(1) "$(TORCH_SPEC)"
-	$(BIN)/python -m pip install -q $(1) -e ".[dev,learn,study,ray,calibrate]"
+	$(BIN)/python -m pip install -q $(1) -e ".[dev,learn,study,ray,calibrate,web]"
 endef
 
 $(STAMP): pyproject.toml scripts/install-system-deps.sh

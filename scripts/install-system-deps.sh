@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # System libraries for headless rendering: Mesa EGL (default) and OSMesa (fallback, MUJOCO_GL=osmesa).
-# With --test also what the viewer smoke tests need: a virtual display (Xvfb) and ImageMagick for screenshots.
+# With --test also what the viewer smoke tests need: a virtual display (Xvfb) and ImageMagick for screenshots; and what
+# the browser tests of the study server drive (tests/web): Debian's chromium and its chromedriver.
 # Installs only what is missing; as root directly, otherwise through sudo when it is available.
 set -euo pipefail
 PKGS=(libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri libosmesa6)
-if [ "${1:-}" = "--test" ]; then PKGS+=(xvfb imagemagick); fi
+if [ "${1:-}" = "--test" ]; then PKGS+=(xvfb imagemagick chromium chromium-driver); fi
 if ! command -v dpkg-query >/dev/null 2>&1 || ! command -v apt-get >/dev/null 2>&1; then
   echo "cosurgeon: not a Debian/Ubuntu system; install Mesa EGL (or OSMesa) with your package manager for rendering" >&2
   exit 0

@@ -53,7 +53,7 @@ def test_two_study_runs_on_one_database_the_second_refuses_naming_the_first(tmp_
     try:
         owner = _wait_for_owner(db, first)
         second = _study_run(db)
-        out, err = second.communicate(timeout=120)
+        _, err = second.communicate(timeout=120)
         assert second.returncode != 0
         lines = err.strip().splitlines()
         assert len(lines) == 1, err

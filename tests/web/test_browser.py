@@ -1,4 +1,4 @@
-"""The participant's page in a real headless Chromium against a real server: a whole trial, the forms, resume, refusals."""
+"""The participant's page in a real headless Chromium against a real server: a whole training trial, stored."""
 
 from __future__ import annotations
 
@@ -8,11 +8,13 @@ import json
 import sqlite3
 from typing import Any
 
+import pytest
 from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
-from selenium.webdriver.support.ui import Select
 
 from tests.web.conftest import WebStudy, wait_for
+
+pytestmark = pytest.mark.browser
 
 
 def _consent(driver: Any, link: str) -> None:

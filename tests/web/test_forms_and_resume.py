@@ -2,19 +2,24 @@
 
 from __future__ import annotations
 
+import json
 import sqlite3
 import time
 from typing import Any
 
+import pytest
 from selenium.webdriver.common.by import By
-from selenium.webdriver.support.ui import Select
 
-from tests.web.conftest import WebStudy, consent, play_trial, token_of, wait_for
+from tests.web.conftest import WebStudy, cli, consent, play_trial, token_of, wait_for
+
+pytestmark = pytest.mark.browser
 
 
 def _trials(db: Any) -> list[tuple[Any, ...]]:
     with sqlite3.connect(db) as conn:
-        return conn.execute("SELECT trial_index, block, phase, mode, status FROM trials ORDER BY trial_index").fetchall()
+        return conn.execute(
+            "SELECT trial_index, block, phase, mode, status FROM trials ORDER BY trial_index"
+        ).fetchall()
 
 
 def test_the_paper_tlx_after_a_test_block_is_asked_checked_and_stored(web_study: WebStudy, browser: Any) -> None:
@@ -46,6 +51,13 @@ def test_the_paper_tlx_after_a_test_block_is_asked_checked_and_stored(web_study:
     with sqlite3.connect(web_study.db) as conn:
         (row,) = conn.execute("SELECT participant, block, instrument, answers FROM questionnaires").fetchall()
     assert row[:3] == (0, 1, "paper-tlx") and '"control": 7' in row[3] and '"temporal": 4' in row[3]
+    # The report analyses the remote test trials as any other and labels them.
+    out = web_study.db.parent / "report"
+    proc = cli("report", "--db", str(web_study.db), "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    remote = json.loads((out / "report.json").read_text())["remote"]
+    assert remote["test_trials"] == 8 and remote["participants"] == 1 and remote["rtt_p99_ms_max"] > 0
+    assert "<b>Remote:</b> 8 of these test trials" in (out / "report.html").read_text()
 
 
 def test_a_reload_mid_trial_stores_nothing_and_resumes_at_the_same_trial(web_study: WebStudy, browser: Any) -> None:

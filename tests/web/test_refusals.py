@@ -35,7 +35,7 @@ def test_wrong_tokens_get_403_and_nothing_lists_participants(study: WebStudy) ->
                  f"/api/experimenter/export.csv?token={BAD}"):  # fmt: skip
         status, body = study.get(path)
         assert status == 403, path
-        assert b"participant\"" not in body
+        assert b'participant"' not in body
     assert study.post(f"/api/p/{BAD}/consent", {})[0] == 403
     assert study.post("/api/experimenter/invite", {"n": 1})[0] == 403
     assert study.post("/api/experimenter/session", {"participant": 0, "state": "ended"})[0] == 403
@@ -70,12 +70,21 @@ def _closed_with(study: WebStudy, link: str, payloads: list[Any]) -> tuple[int, 
         (['{"type": "input", "seq": 0, "keys": "W; DROP", "jaw": 0}'], 1007, "malformed message"),
         (['{"type": "input", "seq": 0, "keys": "", "jaw": 0, "admin": true}'], 1007, "malformed message"),
         (["not json"], 1007, "malformed message"),
-        (['{"type": "input", "seq": 0, "keys": "", "jaw": 0, "pad": {"axes": [9, 0, 0, 0], "trigger": 0, '
-          '"clutch": false, "pedal": false}}'], 1007, "malformed message"),  # fmt: skip
+        (
+            [
+                '{"type": "input", "seq": 0, "keys": "", "jaw": 0, "pad": {"axes": [9, 0, 0, 0], "trigger": 0, '
+                '"clutch": false, "pedal": false}}'
+            ],
+            1007,
+            "malformed message",
+        ),
         (["x" * 5000], 1009, "message larger than 4096 bytes"),
         ([b"\x00\x01"], 1003, "text messages only"),
-        (['{"type": "ready"}'] + ['{"type": "input", "seq": %d, "keys": "", "jaw": 0}' % i for i in range(400)],
-         1008, "too many messages"),  # fmt: skip
+        (
+            ['{"type": "ready"}'] + [json.dumps({"type": "input", "seq": i, "keys": "", "jaw": 0}) for i in range(400)],
+            1008,
+            "too many messages",
+        ),
     ],
     ids=["negative-seq", "bad-keys", "extra-field", "not-json", "axis-out-of-range", "oversized", "binary", "flood"],
 )
@@ -92,6 +101,7 @@ def test_a_bad_message_closes_the_connection_with_a_reason_and_stores_nothing(
     assert state["step"] == "trial" and state["trial_index"] == 0
 
 
+@pytest.mark.browser
 def test_chromium_sending_a_malformed_message_and_a_flood_is_closed(study: WebStudy, browser: Any) -> None:
     (link,) = study.invite(1)
     p = consent(study, link)["participant"]

@@ -286,7 +286,11 @@ class StudyServer:
             return
         loop = asyncio.get_running_loop()
         wake = asyncio.Event()
-        session = TrialSession(self.settings, p, lambda: loop.call_soon_threadsafe(wake.set))
+
+        def wake_up() -> None:
+            loop.call_soon_threadsafe(wake.set)
+
+        session = TrialSession(self.settings, p, wake_up)
         self.sessions[p] = session
         sender = asyncio.create_task(self._send_loop(websocket, session, wake))
         try:
