@@ -3,10 +3,10 @@
 The physics stays on the server; the page only draws. :func:`scene_message` reads the trial's own model (the
 simulated robot's ``env.sim``): every visible geom's type, size, body, pose in its body and colour, and the
 endoscope camera (its pose and vertical field of view), the view a person has at the local viewer.
-:func:`frame_message` is one frame: every body's position and orientation, and the heads-up display (mode, the
-agent's authority ``k_alpha``, who drives, clutch, pedal, time, task stage). Positions are metres, quaternions
-``(w, x, y, z)``, in MuJoCo's world frame (z up); the page converts nothing but the camera convention (MuJoCo's and
-WebGL's cameras both look along their -z with y up).
+:func:`frame_message` is one frame: every body's position and orientation, and the heads-up display (mode,
+``k_alpha``, the human's priority of eq. (2), whose complement is the agent's authority; who drives, clutch, pedal,
+time, task stage). Positions are metres, quaternions ``(w, x, y, z)``, in MuJoCo's world frame (z up); the page
+converts nothing but the camera convention (MuJoCo's and WebGL's cameras both look along their -z with y up).
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ def scene_message(robot: Any) -> dict[str, Any]:
     geoms = []
     for g in range(m.ngeom):
         kind = GEOM_TYPES.get(int(m.geom_type[g]))
-        rgba = m.geom_rgba[g]
+        mat = int(m.geom_matid[g])
+        rgba = m.mat_rgba[mat] if mat >= 0 else m.geom_rgba[g]  # a material's colour overrides the geom's
         if kind is None or float(rgba[3]) <= 0.0:
             continue  # meshes and invisible geoms (there are none in this model)
         geoms.append(
