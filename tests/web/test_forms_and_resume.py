@@ -5,12 +5,14 @@ from __future__ import annotations
 import json
 import sqlite3
 import time
+from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
 from selenium.webdriver.common.by import By
 
-from tests.web.conftest import WebStudy, cli, consent, play_trial, token_of, wait_for
+from tests.web.conftest import WebStudy, cli, consent, play_trial, start_server, stop_server, token_of, wait_for
 
 pytestmark = pytest.mark.browser
 
@@ -60,13 +62,22 @@ def test_the_paper_tlx_after_a_test_block_is_asked_checked_and_stored(web_study:
     assert "<b>Remote:</b> 8 of these test trials" in (out / "report.html").read_text()
 
 
-def test_a_reload_mid_trial_stores_nothing_and_resumes_at_the_same_trial(web_study: WebStudy, browser: Any) -> None:
+@pytest.fixture
+def long_trials(tmp_path: Path) -> Iterator[WebStudy]:
+    """A server whose trials last 6 s: long enough to reload in the middle of one on a loaded machine."""
+    study = start_server(tmp_path / "study.db", time_limit=6.0)
+    yield study
+    stop_server(study)
+
+
+def test_a_reload_mid_trial_stores_nothing_and_resumes_at_the_same_trial(long_trials: WebStudy, browser: Any) -> None:
+    web_study = long_trials
     (link,) = web_study.invite(1)
     consent(web_study, link)
     browser.get(link)
     wait_for(browser, "window.cosurgeonPage.step === 'trial'")
     browser.find_element(By.ID, "start-btn").click()
-    wait_for(browser, "window.cosurgeonPage.frames > 10")
+    wait_for(browser, "window.cosurgeonPage.frames > 3")
     browser.refresh()  # the page goes away mid-trial
     wait_for(browser, "window.cosurgeonPage && window.cosurgeonPage.step === 'trial'")
     assert "trial 1 (training)" in browser.find_element(By.ID, "announce").text

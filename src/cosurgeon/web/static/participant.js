@@ -160,6 +160,16 @@ let seq = 0;
 let echo = null;
 let timer = null;
 let view = null;
+let latest = null;
+let drawing = false;
+
+// Draw the latest frame once per display frame: a slow machine skips frames instead of delaying the input.
+function paint() {
+  drawing = false;
+  if (!latest) return;
+  $('hud').textContent = hudText(latest.hud);
+  view.draw(latest.bodies);
+}
 
 function send() {
   if (!ws || ws.readyState !== WebSocket.OPEN) return;
@@ -217,8 +227,8 @@ $('start-btn').addEventListener('click', () => {
       page.frames += 1;
       page.hud = msg.hud;
       if (msg.ping !== undefined) { echo = msg.ping; send(); }
-      $('hud').textContent = hudText(msg.hud);
-      view.draw(msg.bodies);
+      latest = msg;
+      if (!drawing) { drawing = true; requestAnimationFrame(paint); }
     } else if (msg.type === 'trial_end') {
       endTrial(msg);
     }
