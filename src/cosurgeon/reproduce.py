@@ -226,7 +226,7 @@ def _generalization(
         names, cfg.n_starts, cfg.seed, demos, gdir, cfg.workers, progress=True, backend=backend
     )
     for n, r in record["agents"].items():
-        say(f"{n}: {r['successes']}/{r['n']} successful starts")
+        say(f"{n}: {r['clean_successes']}/{r['n']} successes (placed {r['successes']})")
     return record
 
 

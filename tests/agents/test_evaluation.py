@@ -98,7 +98,7 @@ def test_generalization_figure_marks_each_start(figures: list[Any]) -> None:
     demo = np.array([[0.0, 0.0, 0.05], [0.02, 0.01, 0.05]])
     plot_generalization(results, starts, [demo], peg_positions(layout), layout.far_peg, layout.start_peg, Path("g"))
     (ax,) = figures[0].axes
-    assert ax.get_title() == "a: 3/5 successful starts"
+    assert ax.get_title() == "a: 3/5 successes"
     by_label = {c.get_label(): c.get_offsets() for c in ax.collections}
     np.testing.assert_allclose(by_label["success"][:, 0], [0.0, 20.0, 30.0])  # [mm]
     np.testing.assert_allclose(by_label["failure"][:, 0], [10.0, 40.0])

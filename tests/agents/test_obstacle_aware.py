@@ -213,18 +213,22 @@ def test_generalisation_starts_at_random_obstacles_are_fixed_by_the_seed_and_cou
 
 def test_the_aware_study_agent_acts_at_the_physical_obstacle_and_the_plain_one_elsewhere() -> None:
     """`--agent tgail-obstacle` in a study: on the far peg, the aware agent where the physical obstacle stands (told
-    by the trial loop) and the shipped tGAIL elsewhere; the close peg keeps tgail-close."""
+    by the trial loop) and the shipped goal-conditioned tGAIL elsewhere and at the close peg."""
     from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.trial.deployed import agent_alone_trial
 
     cfg = SharedControlConfig(time_limit=2.0)
     agent = shared_control_agent("tgail-obstacle", cfg)
-    assert isinstance(agent, GoalDispatchPolicy) and agent.name == "tgail-obstacle|tgail+tgail-close"
+    assert isinstance(agent, GoalDispatchPolicy) and agent.name == "tgail-obstacle|tgail+tgail"
     far = agent.agents[0]
     assert isinstance(far, SceneDispatchPolicy)
+
+    def inner(p: object) -> object:  # an agent held for its decision ticks (at_loop_rate)
+        return getattr(p, "agent", p)
+
     agent_alone_trial(agent, "far", "physical", 0, cfg)  # the loop tells it the scene; the aware agent acts
     assert far.current is far.by_obstacle["physical"]
-    assert getattr(far.current, "obs_version", 1) == 2
+    assert getattr(inner(far.current), "obs_version", 1) == 2
     agent_alone_trial(agent, "far", "none", 0, cfg)
-    assert far.current is far.default and getattr(far.current, "obs_version", 1) == 1
+    assert far.current is far.default and getattr(inner(far.current), "obs_version", 1) == 1

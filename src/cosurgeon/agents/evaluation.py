@@ -392,7 +392,7 @@ def plot_generalization(
         if dirty.any():
             ax.set_title(f"{name}\n{int(clean.sum())}/{r['n']} successes, {r['successes']} placed", fontsize=9)
         else:
-            ax.set_title(f"{name}: {r['successes']}/{r['n']} successful starts", fontsize=10 if len(name) < 28 else 8)
+            ax.set_title(f"{name}: {r['successes']}/{r['n']} successes", fontsize=10 if len(name) < 28 else 8)
         ax.set_xlabel("x [mm]")
         ax.set_aspect("equal")
         ax.grid(alpha=0.25)

@@ -321,8 +321,10 @@ def evaluate_generalization_cmd(
         emit_json(record)
         return
     for n, r in record["agents"].items():
-        clean = f", {r['clean_successes']} without a failure" if r["clean_successes"] != r["successes"] else ""
-        click.echo(f"{n:24s} {r['successes']:5d}/{r['n']} successful starts{clean}")
+        click.echo(
+            f"{n:24s} {r['clean_successes']:5d}/{r['n']} successes (placed without a failure; placed "
+            f"{r['successes']})"
+        )
     click.echo(f"wrote {', '.join(record['figures'])} and {out / 'generalization.json'}")
 
 
