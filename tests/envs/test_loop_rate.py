@@ -34,7 +34,10 @@ class Drift:
         return np.array([1.0, 1.0, -1.0, 1.0, 1.0], dtype=np.float32)
 
 
-@pytest.mark.parametrize(("agent", "target", "seeds"), [("tgail-paper", "far", range(3)), ("tgail-close", "close", range(3)), ("tgail", "close", range(2))])
+@pytest.mark.parametrize(
+    ("agent", "target", "seeds"),
+    [("tgail-paper", "far", range(3)), ("tgail-close", "close", range(3)), ("tgail", "close", range(2))],
+)
 def test_an_agent_in_the_loop_rate_env_ends_where_the_deployed_loop_ends_it(
     agent: str, target: str, seeds: range
 ) -> None:

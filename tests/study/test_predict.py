@@ -10,7 +10,8 @@ from cosurgeon.study.predict import BLOCK_METRIC, VARIANTS, _paper_values, summa
 def _row(p: int, mode: str, t: float, placed: bool = True, success: bool = True, hand: float = 0.1,
          clutch: float = 2.0, phase: str = "test") -> dict[str, object]:  # fmt: skip
     return {"participant": p, "mode": mode, "phase": phase, "placed": int(placed), "success": int(success),
-            "completion_time": t, "hand_path": hand, "clutch_time": clutch}  # fmt: skip
+            "completion_time": t, "human_input": hand, "hand_path": 5 * hand + 1.0,
+            "clutch_time": clutch}  # fmt: skip
 
 
 def test_summary_follows_the_documented_definitions() -> None:
@@ -22,7 +23,7 @@ def test_summary_follows_the_documented_definitions() -> None:
     s = summarise_study(rows)
     assert s["fc"]["completion_time_s"] == pytest.approx((80.0 + 100.0) / 2)  # the censored trial has no time
     assert s["fc"]["success"] == pytest.approx((1 / 2 + 1) / 2)  # the mean over participants of their rates
-    # hand path: participant 0 FC mean 0.3, 1: 0.2; SUP 0.1 and 0.05 -> 0.075 / 0.25
+    # human input (not the hand path): participant 0 FC mean 0.3, 1: 0.2; SUP 0.1 and 0.05 -> 0.075 / 0.25
     assert s["sup"]["human_input_ratio"] == pytest.approx(0.075 / 0.25)
     assert s["fc"]["human_input_ratio"] == pytest.approx(1.0)
     assert s["sup"]["clutch_time_s"] == pytest.approx(1.0)

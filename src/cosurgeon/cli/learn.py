@@ -322,8 +322,7 @@ def evaluate_generalization_cmd(
         return
     for n, r in record["agents"].items():
         click.echo(
-            f"{n:24s} {r['clean_successes']:5d}/{r['n']} successes (placed without a failure; placed "
-            f"{r['successes']})"
+            f"{n:24s} {r['clean_successes']:5d}/{r['n']} successes (placed without a failure; placed {r['successes']})"
         )
     click.echo(f"wrote {', '.join(record['figures'])} and {out / 'generalization.json'}")
 

@@ -16,8 +16,9 @@ Metrics, per mode, from each variant's study database (test trials):
   failure event). In a block of the simulation protocol this is the paper's "success rate = 3 / (failures + 3)"
   (:func:`cosurgeon.study.metrics.success_rate`); in the dVRK protocol every participant has the same number of
   trials per mode, so it is also the fraction of all trials;
-- ``human_input_ratio``: the mean over participants of human input (hand path) divided by the mean under FC over the
-  same participants (the paper's human input has no unit; only ratios compare);
+- ``human_input_ratio``: the mean over participants of the human input, ``human_input`` = ``sum(|dx_h|)`` in tool
+  space (eq. (1) calls ``dx_h(t)`` "the human input"), divided by the mean under FC over the same participants (the
+  paper gives no unit; only ratios compare). The hand path and the human contribution stay secondary measures;
 - ``clutch_time_s``: the mean clutch time per trial;
 - ``block_time_s`` (protocols with blocks repeated until three successes: the simulation study): the mean over
   participants of the time they took to complete each mode's block, every attempt included ("The participants were
@@ -202,8 +203,8 @@ def summarise_study(
         if r.get("completion_time") is not None:
             cell["all"].append(float(r["completion_time"]))
         cell["ok"].append(float(bool(r.get("success"))))
-        if r.get("hand_path") is not None and math.isfinite(float(r["hand_path"])):
-            cell["h"].append(float(r["hand_path"]))
+        if r.get("human_input") is not None and math.isfinite(float(r["human_input"])):
+            cell["h"].append(float(r["human_input"]))
     hand = {p: {m: float(np.mean(c["h"])) for m, c in cells.items() if c["h"]} for p, cells in per.items()}
     has_fc = any("fc" in h for h in hand.values())
     ratios: dict[str, dict[str, Any]] = ratios_to_control(hand, "fc") if has_fc else {}

@@ -54,7 +54,8 @@ RECORD_VERSION = 1
 RULE = ("expected a < b when a's interval lies wholly below b's, a > b when wholly above, similar when they overlap; "
         "verdict of a test: a < b or a > b when its p < alpha, by the means, else similar")  # fmt: skip
 #: The predicted metric (:data:`cosurgeon.study.predict.METRICS`) each of the paper's measures is compared with.
-#: The paper's human input is compared with the hand path's ratio to FC (the predictions' human-input measure).
+#: The paper's human input is compared with the ratio to FC of ``human_input``, ``sum(|dx_h|)`` in tool space: eq. (1)
+#: calls ``dx_h(t)`` "the human input" (docs/study.md, "One human-input measure").
 MEASURE_METRICS: dict[str, str] = {
     "completion_time": "completion_time_s",
     "human_input": "human_input_ratio",
@@ -64,8 +65,8 @@ _WORDS = {"less": "<", "greater": ">", "similar": "~"}
 _TESTS = {
     "completion_time": "the paper's pipeline on participant means (Shapiro-Wilk; one-way ANOVA + Fisher's LSD, or "
     "Friedman + Wilcoxon), alpha 0.05",
-    "human_input": "the paper's pipeline on participant means of the hand path (Shapiro-Wilk; one-way ANOVA + "
-    "Fisher's LSD, or Friedman + Wilcoxon), alpha 0.05",
+    "human_input": "the paper's pipeline on participant means of human_input, sum(|dx_h|) (Shapiro-Wilk; one-way "
+    "ANOVA + Fisher's LSD, or Friedman + Wilcoxon), alpha 0.05",
     "success": "the paper's pipeline on participant success fractions (Shapiro-Wilk; one-way ANOVA + Fisher's LSD, "
     "or Friedman + Wilcoxon), alpha 0.05",
 }
@@ -283,7 +284,7 @@ def _db_rows(db: Path) -> tuple[list[dict[str, Any]], str, bool]:
     return rows, protocol, blocks
 
 
-_DB_COLUMNS = {"completion_time_s": "completion_time", "human_input_ratio": "hand_path", "success": "success",
+_DB_COLUMNS = {"completion_time_s": "completion_time", "human_input_ratio": "human_input", "success": "success",
                "clutch_time_s": "clutch_time", "block_time_s": "completion_time"}  # fmt: skip
 
 
