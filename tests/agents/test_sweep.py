@@ -105,3 +105,22 @@ def test_quick_sweep_of_two_learners_and_two_seeds_takes_about_a_minute(tmp_path
     assert proc.returncode == 0, proc.stderr
     assert set(json.loads((tmp_path / "sweep.json").read_text())["learners"]) == {"gail", "tgail"}
     assert time.perf_counter() - t0 < 150  # about a minute on 2 cores; a loose bound for a shared machine
+
+
+def test_sweep_deployed_evaluates_each_run_alone_in_the_loop_and_counts_clean_successes(
+    tmp_path: Path, demos: Path
+) -> None:
+    """``--deployed N``: each run's agent alone in the 50 Hz loop, in its trained target's conditions, in the same
+    work item; the table counts successes the paper's way with placements beside, in the env and deployed."""
+    from cosurgeon.cli.main import main
+
+    out = tmp_path / "sweep"
+    args = ["sweep", "--learners", "tgail", "--seeds", "1", "--demos", str(demos), "--out", str(out), "--quick"]
+    assert main([*args, "--n-starts", "2", "--workers", "1", "--deployed", "2"]) == 0
+    row = json.loads((out / "sweep.json").read_text())["learners"]["tgail"]
+    assert set(row["deployed"]) == {"far-none", "far-visual"}
+    for d in row["deployed"].values():
+        assert d["n"] == 2 and len(d["successes"]) == 1 and d["successes"][0] <= d["placed"][0] <= 2
+    assert row["successes"] == row["clean_successes"] and row["successes"][0] <= row["placed"][0]
+    # The same run with another --deployed is another run's settings: refused in one line.
+    assert main([*args, "--n-starts", "2", "--workers", "1", "--deployed", "3"]) == 2

@@ -28,12 +28,13 @@ from cosurgeon.errors import ConfigError, StartStateError, optional_imports
 if TYPE_CHECKING:
     from cosurgeon.agents.policy import Policy
     from cosurgeon.backend import Backend
-    from cosurgeon.sim.scene import ObstaclePose
+    from cosurgeon.sim.scene import ObstaclePose, SceneLayout
 
 __all__ = [
     "GENERALIZATION_BOX",
     "evaluate_generalization",
     "generalization_starts",
+    "goal_pegs",
     "plot_generalization",
     "plot_training_bands",
     "plot_training_curves",
@@ -277,10 +278,7 @@ def write_generalization(
     )
     paths = [t.observations[:, :3] for t in load_demos(demos_path)] if demos_path else []
     layout = SceneLayout()
-    target = env_kwargs["target"]
-    goal: int | list[int] = {"far": layout.far_peg, "close": layout.close_peg}.get(
-        target, [layout.close_peg, layout.far_peg]
-    )
+    goal = goal_pegs(layout, env_kwargs["target"])
     pose = obstacle_pose(layout, env_kwargs["obstacle"]) if env_kwargs["obstacle"] == "physical" else None
     moved = env_kwargs.get("obstacle_poses", "fixed") == "random"
     figs = plot_generalization(
@@ -329,6 +327,13 @@ def _save(plt: Any, fig: Any, out: Path) -> list[Path]:
         written.append(p)
     plt.close(fig)
     return written
+
+
+def goal_pegs(layout: SceneLayout, target: str) -> int | list[int]:
+    """The goal peg's index of ``target`` in the layout, or both pegs' for ``"random"`` (a goal-conditioned test)."""
+    if target == "random":
+        return [layout.close_peg, layout.far_peg]
+    return layout.far_peg if target == "far" else layout.close_peg
 
 
 def plot_generalization(

@@ -87,7 +87,7 @@ def _plot_median_seeds(
 ) -> list[Path]:
     """Fig. 4 per learner: one panel per variant, its median seed's outcome from every start (as stored in its
     ``result.json``; nothing is run again), written to ``out/generalization_median.png`` / ``.svg``."""
-    from cosurgeon.agents.evaluation import plot_generalization
+    from cosurgeon.agents.evaluation import goal_pegs, plot_generalization
     from cosurgeon.sim.scene import SceneLayout, obstacle_pose, peg_positions
 
     panels = {
@@ -96,7 +96,7 @@ def _plot_median_seeds(
     if any(len(r.get("success", [])) != len(starts) for r in panels.values()):
         return []  # a result written before per-start outcomes were stored
     layout = SceneLayout()
-    goal = layout.far_peg if env_kwargs.get("target", "far") == "far" else layout.close_peg
+    goal = goal_pegs(layout, env_kwargs.get("target", "far"))
     paths = [t.observations[:, :3] for t in trajs]
     physical = env_kwargs.get("obstacle") == "physical"
     moved = env_kwargs.get("obstacle_poses", "fixed") == "random"
@@ -175,28 +175,9 @@ class _Shared:
     deployed: int = 0
     """Starts per condition of the deployed evaluation (0: none)."""
     deployed_seed: int = 0
-
-
-def deployed_conditions(env_kwargs: dict[str, Any]) -> list[tuple[str, str]]:
-    """The (target, obstacle) conditions an agent trained in ``env_kwargs`` is evaluated in, deployed: its own
-    target (both pegs for ``target="random"``) and obstacle, and the visual obstacle beside none (it changes what the
-    endoscope shows, not what the agent observes)."""
-    targets = ("close", "far") if env_kwargs["target"] == "random" else (env_kwargs["target"],)
-    obstacle = env_kwargs["obstacle"]
-    obstacles = ("none", "visual") if obstacle in ("none", "visual") else (obstacle,)
-    return [(t, o) for t in targets for o in obstacles]
-
-
-def _deployed(run_dir: Path, env_kwargs: dict[str, Any], n: int, seed: int) -> list[dict[str, Any]]:
-    """The trained agent alone in the 50 Hz loop (:func:`~cosurgeon.trial.deployed.evaluate_deployed`), here."""
-    import functools
-
-    from cosurgeon.agents.registry import shared_control_agent
-    from cosurgeon.control.controller import SharedControlConfig
-    from cosurgeon.trial.deployed import evaluate_deployed
-
-    make = functools.partial(shared_control_agent, str(run_dir))
-    return evaluate_deployed(make, n, SharedControlConfig(time_limit=60.0), deployed_conditions(env_kwargs), seed)
+    deployed_fn: Callable[[str, dict[str, Any], int, int], list[dict[str, Any]]] | None = None
+    """``(run_dir, env_kwargs, n, seed) -> rows``: the deployed evaluation, given by the caller (it runs the
+    shared-control loop, a layer above this one): :func:`cosurgeon.trial.deployed.evaluate_checkpoint_deployed`."""
 
 
 def _run_one(shared: _Shared, item: tuple[SweepVariant, int, str]) -> dict[str, Any]:
@@ -228,7 +209,10 @@ def _run_one(shared: _Shared, item: tuple[SweepVariant, int, str]) -> dict[str, 
     name = variant.name
     env = shared.env_kwargs
     res = evaluate_generalization({name: load_policy(out)}, shared.starts, env["target"], env["obstacle"])[name]
-    deployed = _deployed(out, env, shared.deployed, shared.deployed_seed) if shared.deployed else None
+    deployed = None
+    if shared.deployed:
+        assert shared.deployed_fn is not None  # run_sweep checks it
+        deployed = shared.deployed_fn(str(out), env, shared.deployed, shared.deployed_seed)
     t2 = time.perf_counter()
     return {
         "variant": name,
@@ -264,6 +248,7 @@ def run_sweep(
     say: Callable[[str], None] = print,
     quick: bool = False,
     deployed: int = 0,
+    deployed_fn: Callable[[str, dict[str, Any], int, int], list[dict[str, Any]]] | None = None,
 ) -> dict[str, Any]:
     """Train every variant with every seed, evaluate each on the same starts, and write the table and Fig. 2.
 
@@ -278,7 +263,9 @@ def run_sweep(
         say: where progress lines go.
         quick: recorded (the budgets are in the variants' configs).
         deployed: also run each trained agent alone in the 50 Hz shared-control loop from this many starts per
-            condition (:func:`deployed_conditions`; start seed ``start_seed``), in the same work item; 0: not.
+            condition (start seed ``start_seed``), in the same work item, with ``deployed_fn``; 0: not.
+        deployed_fn: ``(run_dir, env_kwargs, n, seed) -> rows``, picklable
+            (:func:`cosurgeon.trial.deployed.evaluate_checkpoint_deployed`); needed with ``deployed``.
 
     Returns:
         The record written to ``out/sweep.json``.
@@ -291,6 +278,8 @@ def run_sweep(
     from cosurgeon.provenance import run_record, write_json
 
     names = _check_variants(variants, seeds)
+    if deployed and deployed_fn is None:
+        raise ConfigError("a sweep with a deployed evaluation needs its deployed_fn")
     out = Path(out).resolve()
     trajs, env_kwargs, starts = _inputs(demos_path, n_starts, start_seed)
     t_start = time.perf_counter()
@@ -302,7 +291,7 @@ def run_sweep(
 
     if todo:
         backend.map(
-            functools.partial(_run_one, _Shared(trajs, env_kwargs, starts, deployed, start_seed)),
+            functools.partial(_run_one, _Shared(trajs, env_kwargs, starts, deployed, start_seed, deployed_fn)),
             todo,
             on_result=functools.partial(_keep, todo, results, start_seed, say),
             desc="sweep",

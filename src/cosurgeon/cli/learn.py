@@ -211,6 +211,7 @@ def sweep(
     The default budget is `cosurgeon train`'s. Rerunning skips every run whose OUT/runs/.../result.json exists.
     """
     from cosurgeon.agents.sweep import SWEEP_LEARNERS, SweepVariant, run_sweep, variant_grid
+    from cosurgeon.trial.deployed import evaluate_checkpoint_deployed
 
     names = [x.strip() for x in learners.split(",") if x.strip()]
     unknown = [x for x in names if x not in SWEEP_LEARNERS]
@@ -244,6 +245,7 @@ def sweep(
             say=(lambda _: None) if as_json else click.echo,
             quick=quick,
             deployed=deployed,
+            deployed_fn=evaluate_checkpoint_deployed if deployed else None,
         )
     if as_json:
         emit_json({k: record[k] for k in ("config", "learners", "core_hours", "figures")})

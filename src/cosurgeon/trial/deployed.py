@@ -26,7 +26,15 @@ from cosurgeon.trial.loop import run_trial
 if TYPE_CHECKING:
     from cosurgeon.backend import Backend
 
-__all__ = ["ALL_DEPLOYED_VARIANTS", "DEPLOYED_VARIANTS", "agent_alone_trial", "deployed_chunk", "evaluate_deployed"]
+__all__ = [
+    "ALL_DEPLOYED_VARIANTS",
+    "DEPLOYED_VARIANTS",
+    "agent_alone_trial",
+    "deployed_chunk",
+    "deployed_conditions",
+    "evaluate_checkpoint_deployed",
+    "evaluate_deployed",
+]
 
 #: The dVRK study's four conditions (target, obstacle).
 DEPLOYED_VARIANTS: tuple[tuple[str, str], ...] = (
@@ -156,3 +164,22 @@ def evaluate_deployed(
             }
         )
     return rows
+
+
+def deployed_conditions(env_kwargs: dict[str, Any]) -> list[tuple[str, str]]:
+    """The (target, obstacle) conditions an agent trained in ``env_kwargs`` is evaluated in, deployed: its own
+    target (both pegs for ``target="random"``) and obstacle, and the visual obstacle beside none (it changes what the
+    endoscope shows; the agent's starts differ only where one would lie inside its volume)."""
+    targets = ("close", "far") if env_kwargs["target"] == "random" else (env_kwargs["target"],)
+    obstacle = env_kwargs["obstacle"]
+    obstacles = ("none", "visual") if obstacle in ("none", "visual") else (obstacle,)
+    return [(t, o) for t in targets for o in obstacles]
+
+
+def evaluate_checkpoint_deployed(run_dir: str, env_kwargs: dict[str, Any], n: int, seed: int) -> list[dict[str, Any]]:
+    """A trained checkpoint alone in the 50 Hz loop (60 s limit) in its :func:`deployed_conditions`, here: what
+    ``cosurgeon sweep --deployed N`` runs in each run's work item."""
+    from cosurgeon.agents.registry import shared_control_agent
+
+    make = functools.partial(shared_control_agent, str(run_dir))
+    return evaluate_deployed(make, n, SharedControlConfig(time_limit=60.0), deployed_conditions(env_kwargs), seed)
