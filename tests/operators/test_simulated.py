@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -446,6 +447,12 @@ def test_runs_through_the_shared_control_runner() -> None:
     assert sup.completion_time < fc.completion_time and metrics.human_input(sup) < 0.2 * metrics.human_input(fc)
 
 
+#: The agents of the traced trials below: the per-peg pair the dVRK study used until 2026-12-20 (the 2026-12-13
+#: checkpoints, since retrained; kept as test fixtures so that these traces stay what they were).
+_FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "agents"
+_TRACED_PAIR = f"{_FIXTURES / 'tgail-20261213'}+{_FIXTURES / 'tgail-close-20261213'}"
+
+
 def test_seg_a_surgeon_plans_from_where_the_agent_left_the_tool() -> None:
     """Given the tool on the hand-over circle, the surgeon moves it on to the tab. The route it planned at the start
     (from where the tool was then) led it back out of the circle: the authority went back and forth every few
@@ -460,7 +467,7 @@ def test_seg_a_surgeon_plans_from_where_the_agent_left_the_tool() -> None:
     source = SurgeonSource(load_calibration("dvrk").factory())
     person = source.participants(0, 4)[1]
     cfg = SharedControlConfig(time_limit=300.0)  # the dVRK protocol's
-    agent = shared_control_agent("tgail+tgail-close", cfg)
+    agent = shared_control_agent(_TRACED_PAIR, cfg)
     r = run_trial(source.operator(person), agent, "seg-a", "close", "none", seed=trial_seed(0, 1, 6), config=cfg)
     grasp = next((e["time"] for e in r.events if e["kind"] == "grasp"), r.completion_time)
     switches = [e["to"] for e in r.events if e["kind"] == "authority" and e["time"] < grasp]
@@ -481,7 +488,7 @@ def test_after_two_missed_grasps_the_surgeon_backs_off_and_grasps_again() -> Non
     source = SurgeonSource(load_calibration("dvrk").factory())
     person = source.participants(0, 4)[0]
     cfg = SharedControlConfig(time_limit=300.0)
-    agent = shared_control_agent("tgail+tgail-close", cfg)
+    agent = shared_control_agent(_TRACED_PAIR, cfg)
     r = run_trial(source.operator(person), agent, "seg-a", "close", "none", seed=trial_seed(0, 0, 9), config=cfg)
     assert r.status != "timeout" and r.placed
     assert sum(e["kind"] == "grasp" for e in r.events) >= 2  # it did miss (the block slipped) before it held it

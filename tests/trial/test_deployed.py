@@ -8,11 +8,12 @@ from click.testing import CliRunner
 
 from cosurgeon.cli.learn import _DEPLOYED_CONDITIONS
 from cosurgeon.cli.main import app as cli
-from cosurgeon.trial.deployed import DEPLOYED_VARIANTS
+from cosurgeon.trial.deployed import ALL_DEPLOYED_VARIANTS, DEPLOYED_VARIANTS
 
 
 def test_the_cli_knows_the_study_conditions() -> None:
-    assert _DEPLOYED_CONDITIONS == DEPLOYED_VARIANTS
+    assert _DEPLOYED_CONDITIONS == ALL_DEPLOYED_VARIANTS
+    assert set(DEPLOYED_VARIANTS) <= set(ALL_DEPLOYED_VARIANTS)
 
 
 def test_one_condition_runs_alone_and_is_recorded() -> None:
@@ -29,5 +30,5 @@ def test_one_condition_runs_alone_and_is_recorded() -> None:
 
 
 def test_an_unknown_condition_is_a_usage_error() -> None:
-    res = CliRunner().invoke(cli, ["evaluate", "deployed", "--agents", "expert", "--condition", "far-visual"])
-    assert res.exit_code == 2 and "far-visual" in res.output
+    res = CliRunner().invoke(cli, ["evaluate", "deployed", "--agents", "expert", "--condition", "close-physical"])
+    assert res.exit_code == 2 and "close-physical" in res.output

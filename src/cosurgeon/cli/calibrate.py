@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import click
 
 from cosurgeon.cli.backend_options import backend_from_options, backend_options
+from cosurgeon.cli.common import emit_json
 
 if TYPE_CHECKING:
     from cosurgeon.study.predict import Variant
@@ -131,7 +132,7 @@ def calibrate_cmd(
     plot_calibration(cal, out.with_suffix(".png"))
     med, ci = cal.median(), cal.interval(0.9)
     if as_json:
-        click.echo(json.dumps({"out": str(out), **cal.to_json()}))
+        emit_json({"out": str(out), **cal.to_json()})
         return
     click.echo(f"calibration of the {protocol} protocol's FC data -> {out} (figure {out.with_suffix('.png')})")
     for k in med:
@@ -154,7 +155,7 @@ def _check(path: Path, draws: int, tolerance: float, cache: Path | None, backend
         with backend_from_options(backend, workers, address) as be:
             res = check_calibration(path, draws, tolerance, cache, be)
     if as_json:
-        click.echo(json.dumps(res))
+        emit_json(res)
     else:
         rec = res["recorded"]
         click.echo(f"{path}: {len(res['draws'])} of its {res['stored_draws']} stored draws ({res['source']}, "
@@ -268,7 +269,7 @@ def study_power_cmd(
     (out / "power.json").write_text(json.dumps(data, indent=1) + "\n")
     fig = plot_power(result, out / "power.png", title=f"{protocol} study, {metric.replace('_', ' ')}")
     if as_json:
-        click.echo(json.dumps({**data, "figure": str(fig)}))
+        emit_json({**data, "figure": str(fig)})
         return
     click.echo(f"power of the paper's pipeline ({metric}, alpha {alpha:g}), {repeats} studies per size, drawn from "
                f"{result.pool_size} participants of {source}")  # fmt: skip
@@ -342,7 +343,7 @@ def study_predict_cmd(
     path = out / f"predictions-{protocol}.json"
     path.write_text(json.dumps(result, indent=1) + "\n")
     if as_json:
-        click.echo(json.dumps({"out": str(path), **result}))
+        emit_json({"out": str(path), **result})
         return
     click.echo(f"predictions for the {protocol} study ({participants} participants per variant) -> {path}")
     click.echo(f"  {'mode':6s} {'metric':18s} {'predicted':>10s} {'interval':>20s} {'paper':>8s}")

@@ -16,6 +16,8 @@ from typing import Any
 
 import click
 
+from cosurgeon.cli.common import emit_json
+
 TARGETS = click.Choice(["close", "far"])
 OBSTACLES = click.Choice(["none", "visual", "physical"])
 
@@ -190,7 +192,7 @@ def bench_cmd(arm: str, rates: str, seconds: float, as_json: bool) -> None:
     _bring_up(arm)  # the loop-back only enables; a dVRK arm accepts servo_cp once homed
     result = bench_ros_loopback(arm, rates=rate_list, seconds=seconds)
     if as_json:
-        click.echo(json.dumps(result, indent=2 if sys.stdout.isatty() else None))
+        emit_json(result)
         return
     click.echo(f"/{result['arm']} measured_cp received at {result['measured_cp_hz']:.1f} Hz")
     for rate, r in result["rates"].items():
@@ -227,7 +229,7 @@ def start_cmd(arm: str, from_disabled: bool, as_json: bool) -> None:
         status = robot.status()
     result = {"arm": name, "cp_type": robot.cp_type, "status": status.describe(), **{f"{k}_s": v for k, v in t.items()}}
     if as_json:
-        click.echo(json.dumps(result, indent=2 if sys.stdout.isatty() else None))
+        emit_json(result)
         return
     click.echo(
         f"/{name} is {status.describe()}: enable + home {t['enable_home']:.2f} s, first accepted servo_cp "

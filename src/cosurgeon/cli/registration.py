@@ -5,7 +5,6 @@ Thin: parse, call :mod:`cosurgeon.study.registration`, print.
 
 from __future__ import annotations
 
-import json
 import shlex
 import sys
 from pathlib import Path
@@ -14,6 +13,7 @@ import click
 
 from cosurgeon.cli.backend_options import backend_from_options, backend_options
 from cosurgeon.cli.calibrate import PROTOCOLS
+from cosurgeon.cli.common import emit_json
 
 
 @click.command("preregister")
@@ -62,7 +62,7 @@ def study_preregister_cmd(
     with backend_from_options(backend, workers, address) as be:
         record = preregister(out, protocol, participants, seed, chosen, work, be, command, force, not as_json)
     if as_json:
-        click.echo(json.dumps({"out": str(out), **record}))
+        emit_json({"out": str(out), **record})
         return
     fp = record["fingerprint"]
     click.echo(f"registered {len(record['quantities'])} predicted quantities and {len(record['comparisons'])} "
@@ -91,7 +91,7 @@ def study_compare_cmd(record_path: Path, against: str, post_hoc: bool, as_json: 
 
     scored = score(load_record(record_path), against, post_hoc)
     if as_json:
-        click.echo(json.dumps({"record": str(record_path), **scored}))
+        emit_json({"record": str(record_path), **scored})
         return
     for line in score_lines(scored):
         click.echo(line)
