@@ -20,7 +20,7 @@ from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 
 PROJECT = "cosurgeon"
-EXTRAS = ("dev", "learn", "study", "ray", "calibrate")  # as the Makefile installs them
+EXTRAS = ("dev", "learn", "study", "ray", "calibrate", "web")  # as the Makefile installs them
 
 
 def closure(project: str, extras: tuple[str, ...]) -> dict[str, str]:
