@@ -46,7 +46,12 @@ def main() -> None:
             env_ok += e
             loop_ok += d
             differ += e != d
-        out[cond] = {"starts": a.n, "env_successes": env_ok, "deployed_successes": loop_ok, "starts_that_differ": differ}
+        out[cond] = {
+            "starts": a.n,
+            "env_successes": env_ok,
+            "deployed_successes": loop_ok,
+            "starts_that_differ": differ,
+        }
     print(json.dumps({"agent": a.agent, "rate": rate, "time_limit": a.time_limit, "conditions": out}))
 
 
