@@ -126,3 +126,12 @@ def test_at_loop_rate_holds_a_loop_rate_agent_and_leaves_the_papers_agents_alone
     assert isinstance(at_loop_rate(paper, SharedControlConfig(control_dt=0.004)), HeldPolicy)
     with pytest.raises(Exception, match="whole number of the loop's"):
         at_loop_rate(paper, SharedControlConfig(control_dt=0.012))
+
+
+def test_the_loop_rate_env_with_a_random_target_passes_gymnasiums_check() -> None:
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("cosurgeon/PegTransfer-v0", target="random", **LOOP)
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
