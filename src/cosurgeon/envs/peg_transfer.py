@@ -35,7 +35,8 @@ from cosurgeon.geometry import clamp_to_box
 from cosurgeon.sim.events import FAILURE_KINDS, Event
 from cosurgeon.sim.peg_transfer import PegTransferSim, Workspace
 from cosurgeon.sim.scene import OBSTACLES, SceneLayout, obstacle_pose, sample_obstacle_pose
-from cosurgeon.task import ActionCodec
+from cosurgeon.task import ActionCodec, TipPose
+from cosurgeon.task.safety import SafetyLimits, bound_command
 
 __all__ = [
     "OBSTACLE_POSES",
@@ -240,8 +241,6 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         decision_dt = self.control_dt * (decision_ticks or 1)
         self.metadata = dict(self.metadata, render_fps=round(1.0 / decision_dt))
         if decision_ticks is not None:
-            from cosurgeon.task.safety import SafetyLimits
-
             self._limits = SafetyLimits(self.codec.step_len, self.codec.yaw_step, self._workspace_box)
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(5,), dtype=np.float32)
@@ -345,9 +344,6 @@ class PegTransferEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         ``workspace`` event when the box clipped it, and drive the arm to the bounded pose for one tick. The episode
         ends at the tick it succeeds (or fails, with ``terminate_on_failure``), as a trial does.
         """
-        from cosurgeon.task.pose import TipPose
-        from cosurgeon.task.safety import bound_command
-
         inc = self.codec.decode(vals)
         dx = np.asarray(inc.dx, dtype=np.float64)
         sim = self.sim
