@@ -125,14 +125,15 @@ def test_a_dead_raylet_leaves_nothing_of_ray_on_stdout_under_json(tmp_path: Path
     """With --json, stdout holds the one JSON object and nothing else: when the raylet dies mid-run, Ray's own log
     lines go to stderr, stdout stays empty, and the error is one line that says how to resume."""
     cmd = [sys.executable, "-m", "cosurgeon.cli.main", "evaluate", "generalization", "--agents", "expert"]
-    cmd += ["--n-starts", "400", "--backend", "ray", "--workers", "2", "--out", str(tmp_path), "--json"]
+    # Enough starts that the run is still going when the raylet is killed (the expert takes about 20 ms a start).
+    cmd += ["--n-starts", "20000", "--backend", "ray", "--workers", "2", "--out", str(tmp_path), "--json"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
         raylet = None
         while raylet is None and time.monotonic() < deadline and proc.poll() is None:
             kids = _children(proc.pid)
-            workers = [p for p, c in kids.items() if "default_worker" in c]
+            workers = [p for p, c in kids.items() if "default_worker" in c or c.startswith("ray::")]
             raylet = next((p for p, c in kids.items() if "raylet" in c and "default_worker" not in c), None)
             if raylet is not None and not workers:
                 raylet = None  # not working yet
