@@ -34,8 +34,15 @@ def test_calibrate_predict_and_power(tmp_path: Path, capsys: pytest.CaptureFixtu
         c = res["predictions"][mode]["completion_time_s"]
         assert c["paper"] is not None
         if c["prediction"] is not None:
-            lo, hi = c["interval"]
-            assert lo <= c["prediction"] <= hi
+            ivs = c["intervals"]
+            assert set(ivs) == {"posterior", "assumptions", "sampling", "combined"} and c["interval"] == ivs["combined"]
+            assert c["differences"].keys() == {"no-pedal-in-sup"}
+    # The no-pedal variant acts on SUP only: FC's trials are the calibrated variant's, so no structural width.
+    fc = res["predictions"]["fc"]["completion_time_s"]
+    if fc["prediction"] is not None:
+        assert fc["differences"]["no-pedal-in-sup"] == 0.0
+        assert fc["intervals"]["assumptions"] == [fc["prediction"], fc["prediction"]]
+        assert res["sampling_size"] == 20  # the paper's dVRK study
     db = pred / "predict-dvrk-calibrated.db"
     assert db.is_file()
 

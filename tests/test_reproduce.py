@@ -30,7 +30,19 @@ def test_quick_reproduce_end_to_end_and_resume(tmp_path: Path) -> None:
     assert "human data from the paper" in index and "simulated operators" in index
     # The calibrated studies are the predictions; one variant at one participant gives each its interval.
     assert rec["config"]["surgeons"] == "calibrated"
-    assert index.count("predictions from the FC-only calibration") == 2
+    assert index.count("registered predictions from the FC-only calibration") == 2
+    # Each study's predictions are frozen as a registered record of the installed model, and the report scores it.
+    from cosurgeon.study.fingerprint import model_fingerprint
+    from cosurgeon.study.registration import load_record
+
+    for study in ("simulation", "dvrk"):
+        record = load_record(out / "registered" / f"{study}.json")
+        assert record["fingerprint"]["components"] == model_fingerprint(study)["components"]
+        scored = json.loads((out / "registered" / f"{study}-scored.json").read_text())
+        assert not scored["post_hoc"] and scored["summary"]["hit"] + scored["summary"]["miss"] > 0
+        assert f"registered/{study}.json" in index and "post-hoc" not in scored["record"]
+        q = next(q for q in scored["quantities"] if q["id"] == "fc:completion_time_s")
+        assert q["interval"] == record["quantities"][[x["id"] for x in record["quantities"]].index(q["id"])]["interval"]
     for study, n in (("simulation", 1), ("dvrk", 2)):
         pred = json.loads((out / "predictions" / f"predictions-{study}.json").read_text())
         assert pred["prediction_participants"] == n and pred["participants"] == 1

@@ -45,10 +45,11 @@ if TYPE_CHECKING:
 
 __all__ = ["PAPER", "PREDICT_VARIANTS", "ReproduceConfig", "reproduce"]
 
-#: The prediction variants ``cosurgeon reproduce`` runs by default: the assumptions that no FC data can calibrate
-#: (pedal use in SUP, eq. (2)'s thresholds, the agent's speed). The posterior draws (``posterior-1``, ``posterior-2``)
-#: re-run every mode and are left to ``--predict-variants`` and ``cosurgeon study predict``, for the time budget.
-PREDICT_VARIANTS: tuple[str, ...] = ("no-pedal-in-sup", "d-half", "d-double", "agent-slow", "agent-fast")
+#: The prediction variants ``cosurgeon reproduce`` runs by default: two draws of the calibration's posterior (they
+#: re-run every mode) and the assumptions that no FC data can calibrate (pedal use in SUP, eq. (2)'s thresholds, the
+#: agent's speed). The obstacle-aware agent is left to ``--predict-variants`` and ``cosurgeon study predict``.
+PREDICT_VARIANTS: tuple[str, ...] = ("posterior-1", "posterior-2", "no-pedal-in-sup", "d-half", "d-double",
+                                     "agent-slow", "agent-fast")  # fmt: skip
 
 _LEARNERS = ("maxent-irl", "gail", "random-gail", "tgail")
 
@@ -271,10 +272,11 @@ def _predictions(
     say: Callable[[str], None],
 ) -> dict[str, Any]:
     """The out-of-sample predictions of both studies (:func:`cosurgeon.study.predict.predict`), written to
-    ``out/predictions-<protocol>.json``. With calibrated surgeons (and the protocols' own time limits) each study is
-    itself the ``calibrated`` variant: its prediction uses all its participants, the interval its first
-    ``predict_participants``."""
+    ``out/predictions-<protocol>.json``, and registered (:func:`_register`). With calibrated surgeons (and the
+    protocols' own time limits) each study is itself the ``calibrated`` variant: its prediction uses all its
+    participants, the variants' paired differences its first ``predict_participants``."""
     from cosurgeon.provenance import write_json
+    from cosurgeon.study.fingerprint import model_fingerprint
     from cosurgeon.study.predict import VARIANTS, predict
 
     chosen = [v for v in VARIANTS if not cfg.predict_variants or v.name in ("calibrated", *cfg.predict_variants)]
@@ -284,13 +286,59 @@ def _predictions(
         for protocol, participants in (("simulation", cfg.sim_participants), ("dvrk", cfg.dvrk_participants)):
             given = {"calibrated": studies[protocol]} if own else {}
             k = min(cfg.predict_participants, participants) if own else cfg.predict_participants
+            fingerprint = model_fingerprint(protocol)  # the model before the predictions ran
             res = predict(out, protocol, k, cfg.seed, None, agents[protocol], chosen, backend, progress=True,
                           given=given)  # fmt: skip
             write_json(out / f"predictions-{protocol}.json", res)
+            res["registered"] = _register(out.parent / "registered", protocol, res, fingerprint, cfg, say)
             result[protocol] = res
-            for d in res["disagreements"]:
-                say(f"{protocol}: paper outside the predicted interval: {d}")
     return result
+
+
+def _register(
+    where: Path,
+    protocol: str,
+    res: dict[str, Any],
+    fingerprint: dict[str, Any],
+    cfg: ReproduceConfig,
+    say: Callable[[str], None],
+) -> dict[str, Any]:
+    """Freeze ``res`` as a registered record ``where/<protocol>.json`` (:mod:`cosurgeon.study.registration`) before
+    anything compares it, then score that record against the paper into ``where/<protocol>-scored.json``.
+
+    A record from an earlier run of the same command is kept (a record is frozen); scored against a model that has
+    changed since, it is scored post hoc and says so. Returns the scored record (its ``record`` path added)."""
+    from cosurgeon.provenance import write_json
+    from cosurgeon.study.registration import StaleRecordError, build_record, load_record, score, write_record
+
+    path = where / f"{protocol}.json"
+    if not path.exists():
+        if fingerprint["components"] != _fingerprint(protocol)["components"]:
+            raise CosurgeonError("the installed model changed while the predictions ran; run reproduce again")
+        command = f"cosurgeon reproduce (predictions step, {cfg.predict_participants} participants per variant)"
+        write_record(path, build_record(res, fingerprint, command))
+    record = load_record(path)
+    try:
+        scored = score(record, "paper")
+    except StaleRecordError as exc:
+        say(f"{protocol}: {exc}; scored post hoc")
+        scored = score(record, "paper", post_hoc=True)
+    scored["record"] = str(path)
+    write_json(where / f"{protocol}-scored.json", scored)
+    s = scored["summary"]
+    say(f"{protocol}: registered {path}; against the paper {s['hit']} hits, {s['miss']} misses, {s['agree']} "
+        f"comparisons agree, {s['disagree']} disagree")  # fmt: skip
+    for q in scored["quantities"]:
+        if q["outcome"] == "miss":
+            say(f"{protocol}: miss: {q['mode'].upper()} {q['metric']} predicted {q['prediction']:.3g} "
+                f"[{q['interval'][0]:.3g}, {q['interval'][1]:.3g}], paper {q['target']:.3g}")  # fmt: skip
+    return scored
+
+
+def _fingerprint(protocol: str) -> dict[str, Any]:
+    from cosurgeon.study.fingerprint import model_fingerprint
+
+    return model_fingerprint(protocol)
 
 
 def _study_backend(cfg: ReproduceConfig) -> Any:
@@ -478,9 +526,19 @@ def _study_html(
                 f"<tr><td>{esc(label)}</td><td>{m.upper()}</td><td>{_mean_sd(table, dv, m)}</td>"
                 f"<td>{_paper_cell(ref, m)}</td></tr>"
             )
+    reg = ((record.get("predictions") or {}).get(study) or {}).get("registered") or {}
+    cfg = record.get("config") or {}
+    own = cfg.get("surgeons") == "calibrated" and cfg.get("time_limit") is None
+    status = (
+        f"This study is the prediction of the registered record <code>{esc(str(reg['record']))}</code>, "
+        "frozen before this report set it beside the paper."
+        if reg and own
+        else "<b>post-hoc</b>: this study is not the prediction of a registered record (uncalibrated surgeons, "
+        "another time limit or no predictions step); its numbers beside the paper's were not registered."
+    )
     return (
         f"<h2>{esc(study)} study: {rep['participants']} simulated participants</h2>"
-        f"<p><a href='{study}/report.html'>full report</a> (figures, tests, per-condition results)</p>"
+        f"<p><a href='{study}/report.html'>full report</a> (figures, tests, per-condition results). {status}</p>"
         f"<img src='data:image/png;base64,{_b64(out / 'report' / study / 'modes.png')}' style='max-width:100%'>"
         "<table><tr><th>measure</th><th>mode</th><th>ours (simulated operators), mean &plusmn; SD</th>"
         f"<th>paper (human participants, n = {paper['participants']})</th></tr>{''.join(rows)}</table>"
@@ -488,28 +546,50 @@ def _study_html(
     )
 
 
-def _predictions_html(study: str, res: dict[str, Any]) -> str:
-    """One study's predictions section: per mode and metric the prediction, its interval and the paper's value."""
-    esc = html.escape
-    from cosurgeon.study.predict import predicted_cells
+def _iv(x: Any) -> str:
+    return "&ndash;" if not x or x[0] is None else f"[{x[0]:.3g}, {x[1]:.3g}]"
 
+
+def _predictions_html(study: str, res: dict[str, Any]) -> str:
+    """One study's predictions section, read from its registered record's scoring (``res["registered"]``, made by
+    :func:`_register` before this report): per quantity the prediction, its interval per source, the paper's value
+    and hit or miss; per declared comparison the expected direction, the paper's verdict and agree or disagree."""
+    esc = html.escape
+    scored = res.get("registered") or {}
+    cells = {(m, metric): c for m, row in res["predictions"].items() for metric, c in row.items()}
+    tag = "post-hoc " if scored.get("post_hoc") else ""
     prow = []
-    for m, metric, c in predicted_cells(res["predictions"]):
-        lo, hi = c["interval"]
-        paper = "&ndash;" if c["paper"] is None else f"{c['paper']:.3g}"
-        flag = "" if c["paper_inside_interval"] is not False else " class='warn'"
-        prow.append(f"<tr{flag}><td>{m.upper()}</td><td>{esc(metric)}</td><td>{c['prediction']:.3g}</td>"
-                    f"<td>[{lo:.3g}, {hi:.3g}]</td><td>{paper}</td></tr>")  # fmt: skip
+    for q in scored.get("quantities", []):
+        c = cells.get((q["mode"], q["metric"]), {})
+        ivs = c.get("intervals") or {}
+        paper = "&ndash;" if q["target"] is None else f"{q['target']:.3g}"
+        flag = " class='warn'" if q["outcome"] == "miss" else ""
+        prow.append(f"<tr{flag}><td>{q['mode'].upper()}</td><td>{esc(q['metric'])}</td><td>{esc(q['role'])}</td>"
+                    f"<td>{q['prediction']:.3g}</td><td>{_iv(q['interval'])}</td><td>{_iv(ivs.get('posterior'))}</td>"
+                    f"<td>{_iv(ivs.get('assumptions'))}</td><td>{_iv(ivs.get('sampling'))}</td><td>{paper}</td>"
+                    f"<td>{tag}{esc(q['outcome'])}</td></tr>")  # fmt: skip
+    crow = [f"<tr{' class=warn' if c['outcome'] == 'disagree' else ''}><td>{esc(c['id'])}</td>"
+            f"<td>{esc(str(c['expected']))}</td><td>{esc(str(c['verdict']))} {esc(str(c.get('p') or ''))}</td>"
+            f"<td>{tag}{esc(c['outcome'])}</td></tr>" for c in scored.get("comparisons", [])]  # fmt: skip
     median = ", ".join(f"{k} {v:.2f}" for k, v in res["calibration"]["median"].items())
+    s = scored.get("summary") or {}
     return (
-        f"<h2>{esc(study)} study: predictions from the FC-only calibration</h2>"
+        f"<h2>{esc(study)} study: registered predictions from the FC-only calibration</h2>"
         f"<p>Surgeons calibrated on the paper's FC numbers only ({esc(median)}; reading of the paper's times: "
-        f"{esc(str(res['calibration'].get('reading', 'transfer')))}). The prediction comes from "
-        f"{res.get('prediction_participants', res['participants'])} calibrated participants; the interval spans "
-        f"it and the variants, {res['participants']} participants each (the same first people): "
-        f"{esc('; '.join(f'{k}: {v}' for k, v in res['variants'].items()))}. Highlighted rows: the paper's value "
-        "lies outside the interval.</p><table><tr><th>mode</th><th>metric</th><th>predicted</th><th>interval</th>"
-        f"<th>paper</th></tr>{''.join(prow)}</table>"
+        f"{esc(str(res['calibration'].get('reading', 'transfer')))}). This run froze its predictions in the "
+        f"registered record <code>{esc(str(scored.get('record', '')))}</code> (model "
+        f"{esc(str(scored.get('fingerprint_digest', '')))}) before this report scored it against the paper: "
+        f"{s.get('hit', 0)} hits, {s.get('miss', 0)} misses; {s.get('agree', 0)} comparisons agree, "
+        f"{s.get('disagree', 0)} disagree. The prediction comes from "
+        f"{res.get('prediction_participants', res['participants'])} calibrated participants; the variants' paired "
+        f"differences from {res['participants']} (the same first people): "
+        f"{esc('; '.join(f'{k}: {v}' for k, v in res['variants'].items()))}. Intervals: "
+        f"{esc(str(res.get('interval_method', '')))}; the sampling interval is for a study of "
+        f"{res.get('sampling_size')} participants. Highlighted rows: misses.</p>"
+        "<table><tr><th>mode</th><th>metric</th><th>role</th><th>predicted</th><th>combined</th><th>posterior</th>"
+        f"<th>assumptions</th><th>sampling</th><th>paper</th><th>outcome</th></tr>{''.join(prow)}</table>"
+        "<table><tr><th>comparison</th><th>expected</th><th>paper's verdict</th><th>outcome</th></tr>"
+        f"{''.join(crow)}</table>"
     )
 
 

@@ -11,6 +11,7 @@ import pytest
 from cosurgeon.cli.main import main
 from cosurgeon.study.calibration import Calibration, load_calibration
 from cosurgeon.study.calibration.check import check_calibration, stored_draws
+from cosurgeon.study.calibration.result import shipped_calibration_path
 from cosurgeon.study.calibration.simulation import _sim_item
 
 
@@ -59,3 +60,21 @@ def test_bad_check_arguments_are_one_line(tmp_path: Path, capsys: pytest.Capture
     assert main(["calibrate"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and "does not exist" in err[0] and "--protocol" in err[1]
+
+
+_SHIPPED = shipped_calibration_path("dvrk").parent
+#: A shipped calibration fitted to another reading of the same simulations keeps them in the first one's cache.
+_CACHES = {"simulation-block.json": "simulation.json.sims.jsonl"}
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize("name", sorted(p.name for p in _SHIPPED.glob("*.json")))
+def test_every_shipped_calibration_is_current(name: str) -> None:
+    """One stored draw of each shipped calibration, re-simulated with the installed model, gives the statistics it
+    was fitted on (within the check's 1 % tolerance): a model change that moves FC fails here until the calibration
+    is made again (`cosurgeon calibrate`, docs/study.md) and the predictions are registered again."""
+    path = _SHIPPED / name
+    cache = _SHIPPED / _CACHES[name] if name in _CACHES else None
+    res = check_calibration(path, draws=1, cache=cache)
+    assert res["source"] == "cache", f"{name}: no stored simulations to re-run"
+    assert not res["stale"], f"{name} is stale: drift {res['drift']} (re-calibrate it; docs/study.md)"

@@ -103,3 +103,68 @@ def test_the_agent_speed_variants_scale_the_agent_only() -> None:
     agent = pickle.loads(pickle.dumps(make))(SharedControlConfig())
     assert isinstance(agent, SpeedScaledAgent) and agent.scale == 0.7
     assert not isinstance(speed_scaled_agent("expert", 1.0, SharedControlConfig()), SpeedScaledAgent)
+
+
+def _study_rows(n: int, fc_mean: float, sup_mean: float, sd: float, seed: int = 0) -> list[dict[str, object]]:
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    rows: list[dict[str, object]] = []
+    for p in range(n):
+        for mode, mean in (("fc", fc_mean), ("sup", sup_mean)):
+            rows += [_row(p, mode, float(rng.normal(mean, sd)), hand=0.2 if mode == "fc" else 0.1) for _ in range(3)]
+    return rows
+
+
+def test_the_sampling_interval_is_a_bootstrap_at_the_studys_size_and_can_exclude() -> None:
+    """20 simulated people, FC ~ 80 s (SD 10 per trial): the 95 % bootstrap interval of a 20-person study's mean
+    holds the mean and excludes a value two of its own widths away; a study of 5 gets a wider interval."""
+    from cosurgeon.study.predict import sampling_intervals
+
+    rows = _study_rows(20, 80.0, 40.0, 10.0)
+    mean = summarise_study(rows)["fc"]["completion_time_s"]
+    assert mean is not None
+    lo, hi = sampling_intervals(rows, 20, seed=3)["fc"]["completion_time_s"] or (0.0, 0.0)
+    assert lo < mean < hi and hi - lo < 8.0  # SD of a participant mean ~ 5.8 s: a 20-person mean within ~ +-2.6 s
+    assert not lo <= 92.1 <= hi  # a value the model does not predict is outside
+    lo5, hi5 = sampling_intervals(rows, 5, seed=3)["fc"]["completion_time_s"] or (0.0, 0.0)
+    assert hi5 - lo5 > 1.5 * (hi - lo)
+    assert sampling_intervals(rows, 20, seed=3) == sampling_intervals(rows, 20, seed=3)  # seeded
+    ratio = sampling_intervals(rows, 20, seed=3)["sup"]["human_input_ratio"]
+    assert ratio == [pytest.approx(0.5), pytest.approx(0.5)]  # every participant's SUP/FC ratio is 0.5
+    with pytest.raises(Exception, match="size >= 1"):
+        sampling_intervals(rows, 0)
+
+
+def test_intervals_per_source_do_not_contain_the_prediction_by_construction() -> None:
+    """A mode no variant changes gets no structural width; the combined interval adds the sources' distances in
+    quadrature on each side, so it excludes what none of them reaches."""
+    from cosurgeon.study.predict import interval_sources
+
+    iv = interval_sources(80.0, {"posterior-1": 3.0, "posterior-2": -1.0}, {"d-half": 0.0, "agent-fast": 0.0},
+                          [78.0, 82.5])  # fmt: skip
+    assert iv["assumptions"] == [80.0, 80.0] and iv["posterior"] == [79.0, 83.0] and iv["sampling"] == [78.0, 82.5]
+    lo, hi = iv["combined"] or (0.0, 0.0)
+    assert lo == pytest.approx(80.0 - (1.0**2 + 2.0**2) ** 0.5) and hi == pytest.approx(80.0 + (3.0**2 + 2.5**2) ** 0.5)
+    assert not lo <= 92.1 <= hi
+    none = interval_sources(None, {"p": 1.0}, {}, [0.0, 1.0])
+    assert all(v is None for v in none.values())
+    no_sampling = interval_sources(10.0, {}, {"x": None, "y": -2.0}, None)
+    assert no_sampling["sampling"] is None and no_sampling["combined"] == [8.0, 10.0]
+
+
+def test_the_prediction_table_scores_the_combined_interval() -> None:
+    """Variants of 2 people that do not act on FC (their FC rows are the calibrated variant's) give FC no
+    structural width, whatever the full study's value; the paper's value is judged against the combined interval."""
+    from cosurgeon.study.predict import _prediction_table
+
+    results = {"calibrated": {"fc": {"completion_time_s": 70.0}}, "d-half": {"fc": {"completion_time_s": 70.0}},
+               "posterior-1": {"fc": {"completion_time_s": 72.0}}}  # fmt: skip
+    full = {"fc": {"completion_time_s": 80.0}}  # more people than the variants: the prediction differs from 70
+    sampling = {"fc": {"completion_time_s": [77.0, 83.0]}}
+    t = _prediction_table(["fc"], False, results, full, {"fc": {"completion_time_s": 92.1}}, sampling,
+                          ["posterior-1"])["fc"]["completion_time_s"]  # fmt: skip
+    assert t["differences"] == {"d-half": 0.0, "posterior-1": 2.0}
+    assert t["intervals"]["assumptions"] == [80.0, 80.0] and t["intervals"]["posterior"] == [80.0, 82.0]
+    assert t["interval"][0] == pytest.approx(77.0) and t["interval"][1] == pytest.approx(80 + (4 + 9) ** 0.5)
+    assert t["paper_inside_interval"] is False  # under the old rule (min/max with the 2-person 70 s) it spanned 70-80

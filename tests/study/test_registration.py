@@ -58,7 +58,9 @@ def test_a_record_holds_predictions_and_comparisons_and_nothing_of_the_paper(ins
     stmts = {c["id"]: c["statement"] for c in rec["comparisons"]}
     assert stmts["completion_time:sup-fc"] == "SUP < FC completion time"
     assert stmts["completion_time:seg-a-fc"] == "SEG-A ~ FC completion time"  # the intervals overlap
-    assert stmts["human_input:sup-fc"] is None  # FC's ratio is no prediction
+    # FC's ratio is no prediction, but 1 by definition: SUP's interval [0.3, 0.5] lies wholly below it
+    assert stmts["human_input:sup-fc"] == "SUP < FC human input"
+    assert "fc:human_input_ratio" not in {q["id"] for q in rec["quantities"]}
 
 
 def test_an_interval_that_excludes_the_papers_value_is_a_miss(tmp_path: Path, installed: dict[str, Any]) -> None:
@@ -125,7 +127,7 @@ def test_a_changed_calibration_file_is_refused(tmp_path: Path, installed: dict[s
     [
         (lambda p: p.write_text("{not json"), "not valid JSON"),
         (lambda p: p.write_text(json.dumps({"schema": "other"})), "not a pre-registered record"),
-        (lambda p: p.write_text(p.read_text().replace('"schema_version": 1', '"schema_version": 99')), "version 99"),
+        (lambda p: p.write_text(p.read_text().replace('"schema_version": 2', '"schema_version": 99')), "version 99"),
         (lambda p: p.write_text(p.read_text().replace('"quantities"', '"quantitie"')), "quantities"),
         (lambda p: p.unlink(), "does not exist"),
     ],
@@ -148,7 +150,8 @@ def test_a_registered_record_is_not_overwritten(record_file: Path, capsys: pytes
 
 def test_a_small_real_record_scored_against_its_own_study(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rec, work = tmp_path / "registered" / "pilot.json", tmp_path / "work"
-    argv = ["study", "preregister", "--protocol", "dvrk", "--out", str(rec), "--participants", "1", "--variants",
+    argv = ["study", "preregister", "--protocol", "dvrk", "--out", str(rec), "--participants", "1",
+            "--prediction-participants", "1", "--variants",
             "calibrated", "--work", str(work), "--workers", "1", "--json"]  # fmt: skip
     assert main(argv) == 0
     capsys.readouterr()

@@ -346,10 +346,18 @@ def study_predict_cmd(
         emit_json({"out": str(path), **result})
         return
     click.echo(f"predictions for the {protocol} study ({participants} participants per variant) -> {path}")
-    click.echo(f"  {'mode':6s} {'metric':18s} {'predicted':>10s} {'interval':>20s} {'paper':>8s}")
+    click.echo(f"  intervals: {result['interval_method']}")
+    click.echo(f"  {'mode':6s} {'metric':18s} {'predicted':>10s} {'combined':>20s} {'posterior':>20s} "
+               f"{'assumptions':>20s} {'sampling':>20s} {'paper':>8s}")  # fmt: skip
+
+    def iv(x: list[float] | None) -> str:
+        return "n/a" if x is None else f"[{x[0]:.3g}, {x[1]:.3g}]"
+
     for mode, metric, c in predicted_cells(result["predictions"]):
-        lo, hi = c["interval"]
         paper = "" if c["paper"] is None else f"{c['paper']:.3g}"
-        click.echo(f"  {mode:6s} {metric:18s} {c['prediction']:10.3g} {f'[{lo:.3g}, {hi:.3g}]':>20s} {paper:>8s}")
+        s = c["intervals"]
+        click.echo(f"  {mode:6s} {metric:18s} {c['prediction']:10.3g} {iv(c['interval']):>20s} "
+                   f"{iv(s['posterior']):>20s} {iv(s['assumptions']):>20s} {iv(s['sampling']):>20s} "
+                   f"{paper:>8s}")  # fmt: skip
     for d in result["disagreements"]:
         click.echo(f"  outside the interval: {d}")

@@ -25,6 +25,13 @@ from cosurgeon.cli.common import emit_json
     help="The record (JSON), e.g. registered/<name>.json; an existing one is refused.",
 )
 @click.option("--participants", type=click.IntRange(min=1), default=4, show_default=True, help="Per variant.")
+@click.option(
+    "--prediction-participants",
+    type=click.IntRange(min=1),
+    default=None,
+    help="People of the prediction itself (the calibrated variant; the variants use its first --participants) "
+    "[default: the paper's study size: dvrk 20, simulation 8].",
+)
 @click.option("--variants", default=None, help="Comma-separated subset of the variants [default: all].")
 @click.option("--seed", type=int, default=0, show_default=True, help="Study seed (the same people in every variant).")
 @click.option(
@@ -40,6 +47,7 @@ def study_preregister_cmd(
     protocol: str,
     out: Path,
     participants: int,
+    prediction_participants: int | None,
     variants: str | None,
     seed: int,
     work: Path | None,
@@ -55,12 +63,18 @@ def study_preregister_cmd(
     direction, and nothing of the paper; commit it before comparing (`cosurgeon study compare`).
     """
     from cosurgeon.cli.calibrate import chosen_variants
+    from cosurgeon.study.predict import STUDY_SIZES
     from cosurgeon.study.registration import preregister
 
     chosen = chosen_variants(variants)
+    n_pred = max(participants, prediction_participants or STUDY_SIZES[protocol])
+    if prediction_participants is not None and prediction_participants < participants:
+        raise click.UsageError(f"--prediction-participants ({prediction_participants}) must be at least "
+                               f"--participants ({participants})")  # fmt: skip
     command = "cosurgeon " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     with backend_from_options(backend, workers, address) as be:
-        record = preregister(out, protocol, participants, seed, chosen, work, be, command, force, not as_json)
+        record = preregister(out, protocol, participants, seed, chosen, work, be, command, force, not as_json,
+                             prediction_participants=n_pred)  # fmt: skip
     if as_json:
         emit_json({"out": str(out), **record})
         return

@@ -27,6 +27,22 @@ Metrics, per mode, from each variant's study database (test trials):
   calibration read them that way (``block-total``, :data:`cosurgeon.study.calibration.READINGS`), else beside
   ``completion_time_s``.
 
+**Intervals, one per source of uncertainty** (:func:`interval_sources`), none of which contains the prediction by
+construction except as the value of the calibrated defaults, which is one of the assumptions:
+
+- ``posterior``: the calibration's posterior. Each posterior-draw variant's paired difference from the calibrated
+  variant on the same people (the same first ``participants``, seeds and model) is added to the prediction; the
+  interval spans those values and the median's (difference 0). With the default two draws it is a range, not a
+  quantile;
+- ``assumptions``: what FC cannot calibrate. The same, over every other variant (no pedal, D_min/D_max, the agent's
+  speed, another agent). A mode that no variant changes (FC: no variant acts on it) has a difference of exactly 0 in
+  each, so no width;
+- ``sampling``: the participants. A bootstrap over the calibrated study's participants (:data:`BOOTSTRAP` resamples,
+  seeded by the study seed) at the size of the paper's study (:data:`STUDY_SIZES`), 95 % percentile interval: how far
+  a study of that size from the same simulated population lands from the prediction;
+- ``combined``: below and above the prediction, the root sum of squares of the three sources' distances on that side
+  (independent sources). The combined interval is the one a registered record is scored on.
+
 The study that gives the prediction may be larger than the variants (``cosurgeon reproduce`` passes its own
 calibrated study, with the paper's participant count): the participants of a smaller study with the same seed are the
 first ones of the larger (:func:`cosurgeon.study.runner.run_study`), so the interval compares the variants with the
@@ -58,12 +74,17 @@ if TYPE_CHECKING:
 
 __all__ = [
     "BLOCK_METRIC",
+    "BOOTSTRAP",
+    "INTERVAL_SOURCES",
     "METRICS",
+    "STUDY_SIZES",
     "VARIANTS",
     "SpeedScaledAgent",
     "Variant",
+    "interval_sources",
     "predict",
     "predicted_cells",
+    "sampling_intervals",
     "speed_scaled_agent",
     "summarise_study",
 ]
@@ -71,6 +92,19 @@ __all__ = [
 METRICS = ("completion_time_s", "success", "human_input_ratio", "clutch_time_s")
 #: The extra metric of protocols whose blocks repeat attempts until three successes.
 BLOCK_METRIC = "block_time_s"
+#: The sources of uncertainty each prediction's interval is reported for (module docstring), and their combination.
+INTERVAL_SOURCES = ("posterior", "assumptions", "sampling", "combined")
+#: How the intervals are made, in one line (recorded in each result and registered record).
+INTERVAL_METHOD = (
+    "combined = prediction -/+ root sum of squares of three sources: posterior (paired differences "
+    "of posterior-draw variants), assumptions (paired differences of the other variants; none: no "
+    "width), sampling (95 % bootstrap over participants at the paper's study size)"
+)
+#: Bootstrap resamples of the sampling interval.
+BOOTSTRAP = 2000
+#: The paper's participant counts (Section II-C: eight; Section III-A: 20): the sampling interval is for a study of
+#: this size.
+STUDY_SIZES = {"simulation": 8, "dvrk": 20}
 
 
 @dataclass(frozen=True)
@@ -228,6 +262,108 @@ def summarise_study(
     return out
 
 
+_ROW_KEYS = ("phase", "participant", "mode", "placed", "completion_time", "success", "human_input", "clutch_time")
+
+
+def sampling_intervals(
+    rows: Sequence[Mapping[str, Any]],
+    size: int,
+    blocks: bool = False,
+    seed: int = 0,
+    n_boot: int = BOOTSTRAP,
+    level: float = 0.95,
+) -> dict[str, dict[str, list[float] | None]]:
+    """``{mode: {metric: [lo, hi]}}``: percentile bootstrap intervals of :func:`summarise_study`'s values for a study
+    of ``size`` participants drawn with replacement from the participants of ``rows`` (their test trials).
+
+    Each resample relabels its participants 0..size-1, so a participant drawn twice counts twice, and recomputes the
+    summary as the prediction itself is computed (the human-input ratio as a ratio of the resample's means). A metric
+    with fewer than half the resamples finite is None.
+
+    Args:
+        rows: a study's trial rows.
+        size: participants per resampled study (the paper's study size, :data:`STUDY_SIZES`).
+        blocks: also :data:`BLOCK_METRIC`.
+        seed: the bootstrap's seed.
+        n_boot: resamples.
+        level: the interval's coverage, in (0, 1).
+
+    Raises:
+        ConfigError: ``size`` or ``n_boot`` below 1, or ``level`` outside (0, 1).
+    """
+    if size < 1 or n_boot < 1 or not 0.0 < level < 1.0:
+        raise ConfigError(f"a bootstrap needs size >= 1, n_boot >= 1 and 0 < level < 1, got {size}, {n_boot}, {level}")
+    by: dict[int, list[dict[str, Any]]] = {}
+    for r in rows:
+        if r.get("phase") == "test":
+            by.setdefault(int(r["participant"]), []).append({k: r.get(k) for k in _ROW_KEYS})
+    people = sorted(by)
+    if not people:
+        return {}
+    rng = np.random.default_rng([seed, 29])
+    draws: dict[tuple[str, str], list[float]] = {}
+    for _ in range(n_boot):
+        picked = rng.integers(0, len(people), size)
+        sample = [{**r, "participant": j} for j, i in enumerate(picked) for r in by[people[int(i)]]]
+        for m, metrics in summarise_study(sample, blocks).items():
+            for metric, v in metrics.items():
+                if v is not None and math.isfinite(v):
+                    draws.setdefault((m, metric), []).append(float(v))
+    q = [100 * (1 - level) / 2, 100 * (1 + level) / 2]
+    out: dict[str, dict[str, list[float] | None]] = {}
+    for (m, metric), vals in draws.items():
+        ok = len(vals) >= n_boot / 2
+        out.setdefault(m, {})[metric] = [float(x) for x in np.percentile(vals, q)] if ok else None
+    return out
+
+
+def _side(values: Sequence[float], pred: float) -> list[float]:
+    """``[lo, hi]`` spanning ``values`` and ``pred``."""
+    return [min(pred, *values), max(pred, *values)] if values else [pred, pred]
+
+
+def interval_sources(
+    prediction: float | None,
+    posterior: Mapping[str, float | None],
+    assumptions: Mapping[str, float | None],
+    sampling: Sequence[float] | None,
+) -> dict[str, list[float] | None]:
+    """The prediction's interval per source of uncertainty, and combined (the module docstring).
+
+    Args:
+        prediction: the predicted value; None: nothing is predicted (every interval None).
+        posterior: each posterior-draw variant's paired difference from the calibrated variant (same people).
+        assumptions: each other variant's paired difference.
+        sampling: the bootstrap interval (:func:`sampling_intervals`), or None where it could not be computed.
+
+    Returns:
+        ``{source: [lo, hi]}`` for :data:`INTERVAL_SOURCES`. ``combined`` lies ``sqrt(sum of squares)`` of the
+        sources' distances below and above the prediction; a missing sampling interval contributes nothing (and is
+        None).
+
+    >>> iv = interval_sources(10.0, {"p1": 1.0, "p2": -2.0}, {"d": 0.0}, [7.0, 14.0])
+    >>> iv["posterior"], iv["assumptions"], iv["sampling"]
+    ([8.0, 11.0], [10.0, 10.0], [7.0, 14.0])
+    >>> [round(x, 3) for x in iv["combined"]]
+    [6.394, 14.123]
+    """
+    if prediction is None or not math.isfinite(prediction):
+        return dict.fromkeys(INTERVAL_SOURCES)
+    pred = float(prediction)
+
+    def shifted(diffs: Mapping[str, float | None]) -> list[float]:
+        return _side([pred + float(d) for d in diffs.values() if d is not None and math.isfinite(d)], pred)
+
+    out: dict[str, list[float] | None] = {"posterior": shifted(posterior), "assumptions": shifted(assumptions),
+                                          "sampling": [float(sampling[0]), float(sampling[1])]
+                                          if sampling is not None else None}  # fmt: skip
+    below = [pred - iv[0] for iv in out.values() if iv is not None]
+    above = [iv[1] - pred for iv in out.values() if iv is not None]
+    out["combined"] = [pred - math.sqrt(sum(max(0.0, b) ** 2 for b in below)),
+                       pred + math.sqrt(sum(max(0.0, a) ** 2 for a in above))]  # fmt: skip
+    return out
+
+
 def _paper_values(protocol: str, reading: str = "transfer") -> dict[str, dict[str, float]]:
     """The paper's published means per mode and metric (:mod:`cosurgeon.study.paper`), for display beside the
     predictions only. ``reading``: how the calibration read the simulation study's completion times
@@ -263,8 +399,9 @@ class _VariantStudies:
     backend: Backend | None
     progress: bool
 
-    def run(self, v: Variant) -> Path:
-        """Run (or resume) the study of variant ``v``; returns its database ``out/predict-<protocol>-<variant>.db``."""
+    def run(self, v: Variant, participants: int | None = None) -> Path:
+        """Run (or resume) the study of variant ``v`` (with ``participants`` people [default: the variants']);
+        returns its database ``out/predict-<protocol>-<variant>.db``."""
         from cosurgeon.study.runner import StudyRunConfig, run_study
 
         cal, base = self.calibration, self.base
@@ -276,7 +413,7 @@ class _VariantStudies:
         db = self.out / f"predict-{self.protocol.name}-{v.name}.db"
         spec = v.agent or self.agent
         make = functools.partial(speed_scaled_agent, spec, v.speed_scale)
-        study = StudyRunConfig(self.protocol, self.participants, self.seed, make, cfg, agent_name=spec,
+        study = StudyRunConfig(self.protocol, participants or self.participants, self.seed, make, cfg, agent_name=spec,
                                progress=self.progress, surgeons=factory, agent_alone=False, backend=self.backend,
                                modes=v.modes)  # fmt: skip
         run_study(db, study)
@@ -313,23 +450,31 @@ def _prediction_table(
     results: Mapping[str, dict[str, dict[str, float | None]]],
     full: Mapping[str, dict[str, float | None]],
     paper: Mapping[str, dict[str, float]],
+    sampling: Mapping[str, Mapping[str, list[float] | None]],
+    posterior_names: Sequence[str],
 ) -> dict[str, dict[str, Any]]:
     """Per mode and metric (:data:`METRICS`, and :data:`BLOCK_METRIC` with ``blocks``): the prediction (``full``), the
-    interval over it and the variants (``results``), the variants' values, the paper's value (``paper``) and whether
-    it lies inside the interval."""
+    variants' values (``results``, the same first people each) and their paired differences from the calibrated
+    variant, the intervals per source (:func:`interval_sources`; ``interval`` is the combined one), the paper's value
+    (``paper``) and whether it lies inside the combined interval."""
     metrics = (*METRICS, BLOCK_METRIC) if blocks else METRICS
     table: dict[str, dict[str, Any]] = {}
     for m in modes:
         table[m] = {}
         for metric in metrics:
             vals = {name: res.get(m, {}).get(metric) for name, res in results.items()}
+            base = vals.get("calibrated")
+            diffs = {name: (None if x is None or base is None else float(x) - float(base))
+                     for name, x in vals.items() if name != "calibrated"}  # fmt: skip
             pred = full.get(m, {}).get(metric)
-            finite = [x for x in (*vals.values(), pred) if x is not None and math.isfinite(x)]
+            ivs = interval_sources(pred, {k: d for k, d in diffs.items() if k in posterior_names},
+                                   {k: d for k, d in diffs.items() if k not in posterior_names},
+                                   sampling.get(m, {}).get(metric))  # fmt: skip
+            lo, hi = ivs["combined"] or (None, None)
             pv = paper.get(m, {}).get(metric)
-            lo, hi = (min(finite), max(finite)) if finite else (None, None)
             inside = None if pv is None or lo is None or hi is None else bool(lo <= pv <= hi)
-            table[m][metric] = {"prediction": pred, "interval": [lo, hi], "variants": vals,
-                                "paper": pv, "paper_inside_interval": inside}  # fmt: skip
+            table[m][metric] = {"prediction": pred, "interval": [lo, hi], "intervals": ivs, "variants": vals,
+                                "differences": diffs, "paper": pv, "paper_inside_interval": inside}  # fmt: skip
     return table
 
 
@@ -377,6 +522,7 @@ def predict(
     backend: Backend | None = None,
     progress: bool = False,
     given: Mapping[str, Path] | None = None,
+    prediction_participants: int | None = None,
 ) -> dict[str, Any]:
     """Simulate the protocol under each variant with the calibrated surgeons, and summarise the predictions.
 
@@ -396,12 +542,15 @@ def predict(
         given: ``{variant: study database}`` already run with that variant's settings and the same seed (e.g. the
             reproduction's calibrated study), used instead of running it; it may hold more than ``participants``
             people: the prediction then uses all of them and the interval its first ``participants``.
+        prediction_participants: run the ``calibrated`` variant (the prediction) with this many people, at least
+            ``participants`` (the same first ones) [default: ``participants``]; the sampling interval resamples them.
 
     Returns:
         JSON: per mode and metric the ``prediction`` (the ``calibrated`` variant, all its participants), the
-        ``interval`` (min and max over the prediction and every variant), each variant's value, the ``paper`` value
-        where the paper gives one, and whether the paper's value lies inside the interval; plus the variants'
-        descriptions and the calibration used.
+        ``intervals`` per source and ``interval`` (the combined one; module docstring), each variant's value and
+        its paired ``differences`` from the calibrated variant, the ``paper`` value where the paper gives one, and
+        whether the paper's value lies inside the combined interval; plus the variants' descriptions, the interval
+        method, the sampling interval's study size and the calibration used.
 
     Raises:
         ConfigError: no variant named ``calibrated``, fewer than 1 participant, or a ``given`` database that does
@@ -413,6 +562,9 @@ def predict(
 
     given = dict(given or {})
     _check_inputs(participants, variants, given)
+    if prediction_participants is not None and prediction_participants < participants:
+        raise ConfigError(f"the prediction's participants ({prediction_participants}) must be at least the "
+                          f"variants' ({participants})")  # fmt: skip
     proto = get_protocol(protocol)
     blocks = any(b.until_successes for b in proto.blocks(seed))
     cal = load_calibration(calibration or protocol)
@@ -427,15 +579,20 @@ def predict(
     n_full = participants  # the calibrated variant's participants (a given study may hold more)
     out.mkdir(parents=True, exist_ok=True)
     for v in variants:
-        db = Path(given[v.name]) if v.name in given else studies.run(v)
+        n = prediction_participants if v.name == "calibrated" else None
+        db = Path(given[v.name]) if v.name in given else studies.run(v, n)
         rows = rows_of[v.name] = _variant_rows(v, db, v.name not in given, rows_of, participants)
         results[v.name] = summarise_study(rows, blocks, participants)
         if v.name == "calibrated":
             full, n_full = summarise_study(rows, blocks), len({int(r["participant"]) for r in rows})
-    table = _prediction_table(proto.modes, blocks, results, full, _paper_values(protocol, reading))
+    size = STUDY_SIZES.get(protocol, n_full)
+    sampling = sampling_intervals(rows_of["calibrated"], size, blocks, seed)  # all the prediction's participants
+    posterior_names = [v.name for v in variants if v.posterior_draw is not None]
+    table = _prediction_table(proto.modes, blocks, results, full, _paper_values(protocol, reading), sampling,
+                              posterior_names)  # fmt: skip
     return {
         "schema": "cosurgeon.predictions",
-        "schema_version": 2,
+        "schema_version": 3,
         "protocol": protocol,
         "participants": participants,
         "prediction_participants": n_full,
@@ -443,6 +600,8 @@ def predict(
         "agent": agent,
         "calibration": {"protocol": cal.protocol, "median": cal.median(), "command": cal.command, "reading": reading},
         "variants": {v.name: v.doc for v in variants},
+        "interval_method": INTERVAL_METHOD,
+        "sampling_size": size,
         "predictions": table,
         "disagreements": _disagreements(table),
     }

@@ -35,6 +35,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "MEASURE_METRICS",
+    "READ_VERSIONS",
     "RECORD_SCHEMA",
     "RECORD_VERSION",
     "RULE",
@@ -50,7 +51,11 @@ __all__ = [
 ]
 
 RECORD_SCHEMA = "cosurgeon.preregistration"
-RECORD_VERSION = 1
+RECORD_VERSION = 2
+#: Record versions this cosurgeon reads: version 1 (r2's records) has one interval per quantity, the range over the
+#: prediction and every variant; version 2 has the intervals per source (:data:`cosurgeon.study.predict.
+#: INTERVAL_SOURCES`), scored on the combined one.
+READ_VERSIONS = (1, 2)
 RULE = ("expected a < b when a's interval lies wholly below b's, a > b when wholly above, similar when they overlap; "
         "verdict of a test: a < b or a > b when its p < alpha, by the means, else similar")  # fmt: skip
 #: The predicted metric (:data:`cosurgeon.study.predict.METRICS`) each of the paper's measures is compared with.
@@ -109,6 +114,8 @@ def declared_comparisons(protocol: str, quantities: Sequence[Mapping[str, Any]],
     from cosurgeon.study.paper import paper_verdicts
 
     by = {(q["mode"], q["metric"]): q for q in quantities}
+    # FC's human-input ratio is 1 by definition (the ratio's denominator): an exact interval to compare against.
+    by.setdefault(("fc", "human_input_ratio"), {"interval": [1.0, 1.0]})
     out: list[dict[str, Any]] = []
     for v in paper_verdicts(protocol):
         metric = _metric_of(v.measure, protocol, reading)
@@ -136,8 +143,10 @@ def build_record(
         lo, hi = c["interval"]
         role = "calibration target" if mode == "fc" and metric in _FITTED else "prediction"
         quantities.append({"id": f"{mode}:{metric}", "mode": mode, "metric": metric, "role": role,
-                           "prediction": c["prediction"], "interval": [lo, hi], "intervals": {"variants": [lo, hi]},
-                           "variants": dict(c["variants"])})  # fmt: skip
+                           "prediction": c["prediction"], "interval": [lo, hi],
+                           "intervals": dict(c.get("intervals") or {"variants": [lo, hi]}),
+                           "variants": dict(c["variants"]),
+                           "differences": dict(c.get("differences") or {})})  # fmt: skip
     protocol = str(result["protocol"])
     return {
         "schema": RECORD_SCHEMA,
@@ -152,7 +161,11 @@ def build_record(
         "agent": result["agent"],
         "calibration": dict(result["calibration"]),
         "variants": dict(result["variants"]),
-        "interval": "variants: the minimum and maximum over the prediction and every variant's value",
+        "interval": str(
+            result.get("interval_method")
+            or "variants: the minimum and maximum over the prediction and every variant's value"
+        ),
+        "sampling_size": result.get("sampling_size"),
         "quantities": quantities,
         "comparisons": declared_comparisons(protocol, quantities, reading),
     }
@@ -186,6 +199,7 @@ def preregister(
     command: str = "",
     overwrite: bool = False,
     progress: bool = False,
+    prediction_participants: int | None = None,
 ) -> dict[str, Any]:
     """Run the predictions of the installed model (shipped calibration, the protocol's agent) and freeze them into a
     record at ``path``.
@@ -202,6 +216,8 @@ def preregister(
         command: the command line, recorded.
         overwrite: replace an existing record.
         progress: show progress bars.
+        prediction_participants: people of the prediction itself (the ``calibrated`` variant) [default:
+            ``participants``]; the other variants' paired differences use its first ``participants``.
 
     Raises:
         RegistrationError: the record exists.
@@ -214,7 +230,8 @@ def preregister(
         write_record(path, {}, overwrite=False)  # raises the one-line refusal before anything runs
     fingerprint = model_fingerprint(protocol)
     work = work or Path("out") / f"preregister-{protocol}"
-    result = predict(work, protocol, participants, seed, None, None, tuple(variants or VARIANTS), backend, progress)
+    result = predict(work, protocol, participants, seed, None, None, tuple(variants or VARIANTS), backend, progress,
+                     prediction_participants=prediction_participants)  # fmt: skip
     if model_fingerprint(protocol)["components"] != fingerprint["components"]:
         raise RegistrationError("the installed model changed while the predictions ran; register again")
     record = build_record(result, fingerprint, command)
@@ -240,9 +257,9 @@ def load_record(path: Path) -> dict[str, Any]:
     if not isinstance(data, dict) or data.get("schema") != RECORD_SCHEMA:
         raise RegistrationError(f"{path} is not a pre-registered record (schema {RECORD_SCHEMA!r}); make one with "
                                 "`cosurgeon study preregister`")  # fmt: skip
-    if data.get("schema_version") != RECORD_VERSION:
+    if data.get("schema_version") not in READ_VERSIONS:
         raise RegistrationError(f"{path} is record version {data.get('schema_version')!r}; this cosurgeon reads "
-                                f"version {RECORD_VERSION}")  # fmt: skip
+                                f"versions {', '.join(map(str, READ_VERSIONS))}")  # fmt: skip
     for key, kind in (("fingerprint", dict), ("protocol", str), ("quantities", list), ("comparisons", list)):
         if not isinstance(data.get(key), kind):
             raise RegistrationError(f"{path} lacks a valid {key!r}; the record is corrupt")
@@ -383,10 +400,12 @@ def score(
     quantities = []
     for q in record["quantities"]:
         t = targets.get(q["mode"], {}).get(q["metric"])
+        by_source = {name: _hit(iv, t) for name, iv in (q.get("intervals") or {}).items()
+                     if isinstance(iv, list) and len(iv) == 2}  # fmt: skip
         quantities.append({"id": q.get("id", f"{q['mode']}:{q['metric']}"), "mode": q["mode"], "metric": q["metric"],
                            "role": q.get("role", "prediction"), "prediction": q.get("prediction"),
-                           "interval": q["interval"], "target": t,
-                           "outcome": _hit(q["interval"], t), "post_hoc": post_hoc})  # fmt: skip
+                           "interval": q["interval"], "target": t, "outcome": _hit(q["interval"], t),
+                           "by_source": by_source, "post_hoc": post_hoc})  # fmt: skip
     comparisons = []
     for c in record["comparisons"]:
         a, b = c["modes"]
@@ -406,7 +425,8 @@ def score(
     summary.update(
         {k: sum(c["outcome"] == k for c in comparisons) for k in ("agree", "disagree", "not tested", "no expectation")}
     )
-    return {"record_created_utc": record.get("created_utc"), "protocol": protocol, "against": source,
+    return {"record_created_utc": record.get("created_utc"), "fingerprint_digest": record["fingerprint"].get("digest"),
+            "protocol": protocol, "against": source,
             "post_hoc": post_hoc, "differences": diff, "quantities": quantities, "comparisons": comparisons,
             "summary": summary}  # fmt: skip
 
@@ -424,9 +444,12 @@ def score_lines(scored: Mapping[str, Any]) -> list[str]:
     for q in scored["quantities"]:
         lo, hi = q["interval"]
         what = "predicted" if q["role"] == "prediction" else "fitted   "
+        src = q.get("by_source") or {}
+        parts = ", ".join(f"{k} {v}" for k, v in src.items() if k != "combined" and v in ("hit", "miss"))
         out.append(f"{tag}{q['outcome']:10s} {q['mode'].upper():6s} {q['metric']:18s} {what} "
                    f"{_num(q['prediction'])} [{_num(lo)}, {_num(hi)}], "
-                   f"{'paper' if scored['against'] == 'paper' else 'study'} {_num(q['target'])}")  # fmt: skip
+                   f"{'paper' if scored['against'] == 'paper' else 'study'} {_num(q['target'])}"
+                   + (f" (by source: {parts})" if parts else ""))  # fmt: skip
     for c in scored["comparisons"]:
         a, b = (m.upper() for m in c["modes"])
         said = f"{c['verdict']}" + (f" ({c['p']})" if c.get("p") else "") if c["verdict"] else c.get("note", "")
