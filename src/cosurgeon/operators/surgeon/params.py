@@ -18,7 +18,8 @@ __all__ = ["SurgeonParams"]
 class SurgeonParams:
     """One simulated participant. Defaults are a typical novice (mid-range of
     :class:`~cosurgeon.operators.population.SurgeonPopulation`'s distributions, where the sources are cited).
-    Lengths are hand-level unless marked *tool*."""
+    Lengths are hand-level unless marked *tool*. Each field's source, or its "assumption" mark, is in
+    :mod:`cosurgeon.study.sources` (docs/parameters.md)."""
 
     reaction_time: float = 0.25
     """Visual reaction time before each decision [s]."""
@@ -35,7 +36,7 @@ class SurgeonParams:
     noise_cv: float = 0.1
     """Signal-dependent noise: velocity-noise SD per unit of planned speed [-]."""
     noise_tau: float = 0.08
-    """Correlation time of the motor noise [s]."""
+    """Correlation time of the motor noise [s]. Assumption (:mod:`cosurgeon.study.sources`)."""
     perception_sd: float = 0.002
     """SD of the perceived-target offset across the view, *tool* space [m]."""
     depth_factor: float = 2.0
@@ -45,35 +46,39 @@ class SurgeonParams:
     perception_residual: float = 0.25
     """Fraction of the offset left when the tool touches its target [-]."""
     perception_range: float = 0.03
-    """Tool-target distance beyond which the whole offset applies, *tool* [m]."""
+    """Tool-target distance beyond which the whole offset applies, *tool* [m].
+    Assumption (:mod:`cosurgeon.study.sources`)."""
     relook_factor: float = 0.6
-    """Offset scale after a miss, relative to the previous look [-]."""
+    """Offset scale after a miss, relative to the previous look [-]. Assumption (:mod:`cosurgeon.study.sources`)."""
     yaw_sd: float = math.radians(3.0)
     """SD of the perceived block yaw [rad]."""
     tolerance: float = 0.001
     """Distance at which a precise waypoint counts as reached, *tool* [m]."""
     via_tolerance: float = 0.004
-    """Distance at which a via-point counts as passed, *tool* [m]."""
+    """Distance at which a via-point counts as passed, *tool* [m]. Assumption (:mod:`cosurgeon.study.sources`)."""
     yaw_tolerance: float = math.radians(6.0)
-    """Yaw error accepted before descending onto the tab [rad]."""
+    """Yaw error accepted before descending onto the tab [rad]. Assumption (:mod:`cosurgeon.study.sources`)."""
     max_wrist_rate: float = 1.0
-    """Peak yaw rate of the wrist [rad/s]."""
+    """Peak yaw rate of the wrist [rad/s]. Assumption (:mod:`cosurgeon.study.sources`)."""
     max_attempts: int = 4
-    """Sub-movements at one waypoint before settling or looking again."""
+    """Sub-movements at one waypoint before settling or looking again. Assumption (:mod:`cosurgeon.study.sources`)."""
     workspace_radius: float = 0.12
     """Radius of the hand workspace around home [m]."""
     recentre_fraction: float = 0.5
     """Where the clutched hand goes: this fraction of the radius behind home, along the coming movement [-]."""
     min_stroke_fraction: float = 0.3
-    """Clutch when a stroke cut at the workspace boundary is shorter than this fraction of the radius [-]."""
+    """Clutch when a stroke cut at the workspace boundary is shorter than this fraction of the radius [-].
+    Assumption (:mod:`cosurgeon.study.sources`)."""
     clutch_dwell: float = 0.15
-    """Clutch held still before and after a re-centring move [s]."""
+    """Clutch held still before and after a re-centring move [s]. Assumption, scaled by the calibration's
+    ``clutch_scale`` (:mod:`cosurgeon.study.sources`)."""
     sup_angle: float = math.radians(50.0)
     """Direction disagreement that counts as the agent going astray [rad]."""
     sup_deviation: float = 0.015
     """Tool distance from the intended path that counts as astray, *tool* [m]."""
     sup_lookahead: float = 0.6
-    """How far ahead the agent's motion is extrapolated to foresee an obstacle hit [s]."""
+    """How far ahead the agent's motion is extrapolated to foresee an obstacle hit [s].
+    Assumption (:mod:`cosurgeon.study.sources`)."""
     sup_patience: float = 2.0
     """How long a stalled agent is tolerated [s]."""
     takeover_distance: float = 0.02
@@ -81,7 +86,7 @@ class SurgeonParams:
     pedal_probability: float = 0.5
     """Probability, per trial, of pressing the take-over pedal when the SEG-A agent heads into the obstacle [-]."""
     pedal_hold: float = 0.3
-    """How long the pedal is pressed [s]."""
+    """How long the pedal is pressed [s]. Assumption (:mod:`cosurgeon.study.sources`)."""
     obstacle_margin: float = 0.009
     """Clearance planned around the physical obstacle, *tool* [m] (the scripted expert's)."""
     planning_time: float = 0.9
@@ -95,7 +100,7 @@ class SurgeonParams:
     (0: open loop, it plans with the nominal motion scale and never notices the agent or eq. (1)'s gain)."""
     pedal_after: int = 3
     """Interventions in a row that the tool does not follow (it moves under half the planned way) before a willing
-    surgeon presses the take-over pedal in SUP or SEG-S."""
+    surgeon presses the take-over pedal in SUP or SEG-S. Assumption (:mod:`cosurgeon.study.sources`)."""
     reluctant_pedal_s: float = 30.0
     """A surgeon unwilling to take over this trial still presses the pedal once it has been stuck this long [s]:
     interventions not followed (SUP, SEG-S), or the agent heading astray (SEG-A). Assumption: nobody waits forever."""
