@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from cosurgeon.errors import ConfigError, CosurgeonError
+from cosurgeon.study.model import PAPER_AGENT
 from cosurgeon.study.paper import PAPER  # the paper's numbers, here since the index page was first written
 
 if TYPE_CHECKING:
@@ -69,9 +70,9 @@ class ReproduceConfig:
     """Starts of the generalisation test."""
     sim_participants: int = 8
     dvrk_participants: int = 20
-    sim_agent: str = "maxent-irl"
+    sim_agent: str = PAPER_AGENT["simulation"]
     """Agent of the simulation study (the paper used EG MaxEnt IRL)."""
-    dvrk_agent: str = "tgail"
+    dvrk_agent: str = PAPER_AGENT["dvrk"]
     """Agent of the dVRK study (the paper used tGAIL)."""
     time_limit: float | None = None
     """Per trial [s]; None: each study's protocol limit (:attr:`cosurgeon.study.protocol.Protocol.time_limit`)."""
@@ -242,11 +243,10 @@ def _study(
     sc = SharedControlConfig(time_limit=limit)
     make = functools.partial(shared_control_agent, agent_spec)
     make(sc)
-    surgeons = None
-    if cfg.surgeons == "calibrated":
-        from cosurgeon.study.calibration import load_calibration
+    from cosurgeon.study.model import population, record_model, study_model
 
-        surgeons = load_calibration(protocol).factory()
+    people = population(cfg.surgeons, protocol)
+    surgeons = people.factory
     study = StudyRunConfig(
         get_protocol(protocol),
         participants,
@@ -258,6 +258,8 @@ def _study(
         workers=cfg.workers,
         surgeons=surgeons,
     )
+    record_model(db, protocol, cfg.seed, study_model(protocol, people, agent_spec),
+                 fix=f"pass another --out (or delete {db})", allow_flag="")  # fmt: skip
     status = run_study(db, study)
     say(f"{status['trials_completed']}/{status['trials_expected']} trials in {db}")
     return status

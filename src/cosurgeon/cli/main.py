@@ -77,9 +77,12 @@ def render(out: Path, target: str, obstacle: str, seed: int, camera: str, width:
 def report(db_path: Path, out: Path) -> None:
     """Figures (PNG, SVG), a statistics table, a self-contained HTML page and a JSON of every number."""
     from cosurgeon.study.report import write_report
+    from cosurgeon.study.report.page import model_lines
 
     rep = write_report(db_path, out)
     click.echo(f"report of {rep['participants']} participants, {rep['test_trials']} test trials: {out / 'report.html'}")
+    for line in model_lines(rep["model"]):
+        click.echo(f"  {line}")
 
 
 @app.command()

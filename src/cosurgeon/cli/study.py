@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
@@ -24,6 +25,8 @@ T = TypeVar("T")
 
 # ParamType is generic since click 8.4; pyproject allows 8.1, where subscripting it fails at run time.
 if TYPE_CHECKING:
+    from cosurgeon.study.model import Population
+
     _ParamType = click.ParamType[Any, Any]
 else:
     _ParamType = click.ParamType
@@ -97,7 +100,12 @@ def study() -> None:
     help="Study database (SQLite); running the same command again resumes it.",
 )
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--agent", default="expert", show_default=True, help="'expert' or a checkpoint / shipped agent.")
+@click.option(
+    "--agent",
+    default=None,
+    help="'expert' (the scripted expert, which reads the block's pose), a shipped agent or a checkpoint [default: the "
+    "paper's agent of --protocol: tgail for dvrk, maxent-irl for simulation].",
+)
 @click.option(
     "--time-limit",
     type=click.FloatRange(min=1.0),
@@ -135,10 +143,16 @@ def study() -> None:
 )
 @click.option(
     "--surgeons",
-    default="documented",
-    show_default=True,
-    help="Simulated participants: 'documented' (the uncalibrated population), 'calibrated' (the shipped FC-only "
-    "calibration of --protocol, its posterior median) or a calibration file (cosurgeon calibrate --out).",
+    default=None,
+    help="Simulated participants: 'calibrated' (the shipped FC-only calibration of --protocol, its posterior median), "
+    "'documented' (the uncalibrated population) or a calibration file (cosurgeon calibrate --out) [default: "
+    "calibrated; not for a person].",
+)
+@click.option(
+    "--allow-model-change",
+    is_flag=True,
+    help="Resume a study whose stored model fingerprint differs from the installed model's (the change is recorded "
+    "in the database); without it such a resume is refused.",
 )
 def study_run(
     protocol: str,
@@ -147,7 +161,7 @@ def study_run(
     participant: int | None,
     db_path: Path,
     seed: int,
-    agent: str,
+    agent: str | None,
     time_limit: float | None,
     max_trials: int | None,
     tlx: bool,
@@ -157,7 +171,8 @@ def study_run(
     console_keys: Path | None,
     registration: Path | None,
     agent_alone: bool,
-    surgeons: str,
+    surgeons: str | None,
+    allow_model_change: bool,
     backend: str,
     workers: int | None,
     address: str | None,
@@ -168,19 +183,26 @@ def study_run(
     from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.backend import DEFAULT_LOCAL_WORKERS
     from cosurgeon.control.controller import SharedControlConfig
+    from cosurgeon.study.model import DEFAULT_SURGEONS, Population, default_agent, population
     from cosurgeon.study.protocol import get_protocol
     from cosurgeon.study.runner import StudyRunConfig, run_study
 
+    agent = agent or default_agent(protocol)
     cfg = SharedControlConfig(time_limit=get_protocol(protocol).time_limit if time_limit is None else time_limit)
     make_agent = functools.partial(shared_control_agent, agent)
     make_agent(cfg)  # a missing or corrupt agent fails here, before any trial
-    factory = None
-    if surgeons != "documented":
-        if operator != "simulated":
-            raise click.UsageError("--surgeons is for simulated participants; a device --operator is a person")
-        from cosurgeon.study.calibration import load_calibration
-
-        factory = load_calibration(protocol if surgeons == "calibrated" else surgeons).factory()
+    simulated_people = operator == "simulated" and participant is None
+    if surgeons is not None and operator != "simulated":
+        raise click.UsageError("--surgeons is for simulated participants; a device --operator is a person")
+    if surgeons is not None and not simulated_people:
+        raise click.UsageError("--surgeons is for simulated participants (--participants); --participant is a person")
+    if simulated_people:
+        people = population(surgeons or DEFAULT_SURGEONS, protocol)
+    else:  # one person (or the documented surgeon standing in for one in a rehearsal)
+        stand_in = "documented (a stand-in for a person)"
+        people = Population(f"person ({operator})" if operator != "simulated" else stand_in)
+    factory = people.factory
+    model = _ModelRecord(db_path, protocol, seed, agent, people, allow_model_change)
     if registration is not None and (participant is None or robot_spec == "sim"):
         raise click.UsageError("--registration is for a person on a crtk robot: add --participant N --robot crtk:<ARM>")
     if console_keys is not None and (participant is None or robot_spec == "sim"):
@@ -196,7 +218,7 @@ def study_run(
             person.robot_kwargs()  # a missing, corrupt or foreign registration fails here, before anything is stored
             try:
                 status = _run_person_on_robot(person, db_path, protocol, participant, seed, operator, make_agent, cfg,
-                                              agent, tlx)  # fmt: skip
+                                              agent, tlx, model)  # fmt: skip
             except ConsoleQuitError as exc:  # the experimenter's choice, not an error
                 click.echo(f"{exc}; run the same command again to go on from it", err=True)
                 status = study_status(db_path)
@@ -222,6 +244,11 @@ def study_run(
                     backend=be,
                     surgeons=factory,
                 )
+                if robot_spec != "sim":
+                    from cosurgeon.robots.registry import check_robot_reachable
+
+                    check_robot_reachable(robot_spec)  # before anything is stored (run_study checks it again)
+                model(simulated=True)
                 status = run_study(db_path, study)
             finally:
                 if be is not None:
@@ -231,11 +258,38 @@ def study_run(
                 raise click.UsageError("--robot is for simulated participants here; a person drives the simulator")
             if participant is None:
                 raise click.UsageError(f"--operator {operator} runs one person: pass their id with --participant N")
-            status = _run_person_cli(db_path, protocol, participant, seed, operator, make_agent, cfg, agent, tlx)
+            status = _run_person_cli(db_path, protocol, participant, seed, operator, make_agent, cfg, agent, tlx,
+                                     model)  # fmt: skip
     click.echo(
         f"{status['trials_completed']}/{status['trials_expected']} trials of {status['participants']} "
         f"participants in {db_path}" + (" (complete)" if status["complete"] else " (resume to continue)")
     )
+
+
+@dataclass(frozen=True)
+class _ModelRecord:
+    """Records the population, agent and model fingerprint of ``study run`` in its database, or checks them against
+    the stored ones when it resumes (:func:`cosurgeon.study.model.record_model`); called just before the first
+    trial runs, after the checks that store nothing."""
+
+    db_path: Path
+    protocol: str
+    seed: int
+    agent: str
+    people: Population
+    allow_change: bool
+
+    def __call__(self, simulated: bool) -> None:
+        from cosurgeon.study.model import record_model, study_model
+
+        surgeons = None
+        if simulated:  # as the runner records the simulated participants (SurgeonSource.describe)
+            from cosurgeon.operators.simulated import SurgeonFactory
+            from cosurgeon.provenance import config_dict
+
+            surgeons = config_dict(self.people.factory or SurgeonFactory())
+        record = study_model(self.protocol, self.people, self.agent)
+        record_model(self.db_path, self.protocol, self.seed, record, surgeons=surgeons, allow_change=self.allow_change)
 
 
 def _run_person_cli(
@@ -248,6 +302,7 @@ def _run_person_cli(
     cfg: Any,
     agent: str,
     tlx: bool,
+    model: _ModelRecord,
 ) -> dict[str, Any]:
     """One person through the study runner: a prompt before each trial, the viewer, then the forms of
     :func:`cosurgeon.study.forms.after_block_forms` at the terminal."""
@@ -259,6 +314,7 @@ def _run_person_cli(
 
     if not os.environ.get("DISPLAY"):
         raise CosurgeonError("a person's study needs a display for the viewer: run it on a desktop, or under Xvfb")
+    model(simulated=False)
 
     def before(index: int, spec: Any) -> None:
         click.echo(trial_announcement(index, spec))
@@ -297,6 +353,7 @@ def _run_person_on_robot(
     cfg: Any,
     agent: str,
     tlx: bool,
+    model: _ModelRecord,
 ) -> dict[str, Any]:
     """One person on a crtk robot through the study runner, with the experimenter's console: the forms of
     :func:`cosurgeon.study.forms.after_block_forms` at the terminal (not for the simulated stand-in)."""
@@ -310,6 +367,7 @@ def _run_person_on_robot(
     from cosurgeon.trial.console import console_trial
 
     check_robot_reachable(person.robot_spec)  # before anything is stored
+    model(simulated=False)
     proto = get_protocol(protocol)
     with person.console() as console:
 
@@ -352,7 +410,17 @@ def _distances_mm(text: str, name: str) -> list[float]:
 @click.option("--d-max", "d_max", default="10,20,40", show_default=True, help="D_max values of eq. (2) [mm].")
 @click.option("--participants", type=click.IntRange(min=1), default=6, show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True, help="Study seed (the same people as study run).")
-@click.option("--agent", default="tgail", show_default=True, help="'expert' or a checkpoint / shipped agent.")
+@click.option(
+    "--agent",
+    default=None,
+    help="'expert', a shipped agent or a checkpoint [default: the paper's agent of the dVRK study, tgail].",
+)
+@click.option(
+    "--surgeons",
+    default=None,
+    help="Simulated participants: 'calibrated' (the shipped FC-only calibration of the dVRK study, its posterior "
+    "median), 'documented' (the uncalibrated population) or a calibration file [default: calibrated].",
+)
 @click.option("--mode", type=click.Choice(["sup", "seg-s"]), default="sup", show_default=True)
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True)
 @click.option(
@@ -367,7 +435,8 @@ def study_sensitivity(
     d_max: str,
     participants: int,
     seed: int,
-    agent: str,
+    agent: str | None,
+    surgeons: str | None,
     mode: str,
     workers: int,
     out: Path,
@@ -380,17 +449,28 @@ def study_sensitivity(
     from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.control.modes import as_mode
     from cosurgeon.provenance import config_dict, run_record
+    from cosurgeon.study.model import DEFAULT_SURGEONS, default_agent, population
     from cosurgeon.study.protocol import get_protocol
     from cosurgeon.study.sensitivity import band_sweep, write_band_sweep
 
     lows, highs = _distances_mm(d_min, "--d-min"), _distances_mm(d_max, "--d-max")
+    agent = agent or default_agent("dvrk")
+    people = population(surgeons or DEFAULT_SURGEONS, "dvrk")
     cfg = SharedControlConfig(time_limit=get_protocol("dvrk").time_limit)
     make_agent = functools.partial(shared_control_agent, agent)
     make_agent(cfg)  # a missing agent fails here
-    cells = band_sweep(lows, highs, make_agent, cfg, participants, seed, "dvrk", as_mode(mode), workers)
+    cells = band_sweep(lows, highs, make_agent, cfg, participants, seed, "dvrk", as_mode(mode), workers,
+                       surgeons=people.factory)  # fmt: skip
     record = run_record(
         "study sensitivity",
-        {"d_min": lows, "d_max": highs, "participants": participants, "agent": agent, "mode": mode},
+        {
+            "d_min": lows,
+            "d_max": highs,
+            "participants": participants,
+            "agent": agent,
+            "mode": mode,
+            "population": people.describe(),
+        },
         seed,
         metrics={"shared_control": config_dict(cfg)},
     )

@@ -303,6 +303,7 @@ def simulate_pool(
     from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.study.calibration import load_calibration
+    from cosurgeon.study.model import default_agent, population, record_model, study_model
     from cosurgeon.study.protocol import get_protocol
     from cosurgeon.study.runner import StudyRunConfig, run_study
     from cosurgeon.study.storage import StudyDB
@@ -311,7 +312,7 @@ def simulate_pool(
         raise ConfigError(f"the pool needs at least 3 participants, got {pool}")
     proto = get_protocol(protocol)
     cal = load_calibration(calibration or protocol)
-    agent = agent or ("tgail" if protocol == "dvrk" else "maxent-irl")
+    agent = agent or default_agent(protocol)
     config = SharedControlConfig(time_limit=proto.time_limit)
     study = StudyRunConfig(
         proto,
@@ -325,6 +326,9 @@ def simulate_pool(
         agent_alone=False,
         backend=backend,
     )
+    people = population(calibration or protocol, protocol)
+    record_model(db_path, protocol, seed, study_model(protocol, people, agent),
+                 fix=f"pass another --out (or delete {db_path})", allow_flag="")  # fmt: skip
     run_study(db_path, study)
     with StudyDB.open(db_path, create=False) as db:
         return list(db.trials())

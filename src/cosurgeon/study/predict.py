@@ -262,6 +262,8 @@ class _VariantStudies:
     agent: str
     backend: Backend | None
     progress: bool
+    calibration_spec: str | Path
+    """The calibration as given (a protocol's name or a file), recorded with each variant's study."""
 
     def run(self, v: Variant) -> Path:
         """Run (or resume) the study of variant ``v``; returns its database ``out/predict-<protocol>-<variant>.db``."""
@@ -279,6 +281,11 @@ class _VariantStudies:
         study = StudyRunConfig(self.protocol, self.participants, self.seed, make, cfg, agent_name=spec,
                                progress=self.progress, surgeons=factory, agent_alone=False, backend=self.backend,
                                modes=v.modes)  # fmt: skip
+        from cosurgeon.study.model import population, record_model, study_model
+
+        people = population(self.calibration_spec, self.protocol.name, theta)
+        record_model(db, self.protocol.name, self.seed, study_model(self.protocol.name, people, spec),
+                     fix=f"pass another --out (or delete {db})", allow_flag="")  # fmt: skip
         run_study(db, study)
         return db
 
@@ -389,7 +396,8 @@ def predict(
         participants: simulated participants per variant.
         seed: the study seed (the same people in every variant).
         calibration: a calibration file; default the protocol's shipped one.
-        agent: the agent spec; default tGAIL (dVRK) or EG MaxEnt IRL (simulation).
+        agent: the agent spec; default the paper's (:func:`cosurgeon.study.model.default_agent`: tGAIL for dVRK,
+            EG MaxEnt IRL for simulation).
         variants: which assumptions to vary (one must be ``calibrated``).
         backend: where the participants run.
         progress: show progress bars.
@@ -409,6 +417,7 @@ def predict(
     """
     from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.study.calibration import load_calibration
+    from cosurgeon.study.model import default_agent
     from cosurgeon.study.protocol import get_protocol
 
     given = dict(given or {})
@@ -417,10 +426,11 @@ def predict(
     blocks = any(b.until_successes for b in proto.blocks(seed))
     cal = load_calibration(calibration or protocol)
     reading = str(cal.config.get("reading", "transfer"))
-    agent = agent or ("tgail" if protocol == "dvrk" else "maxent-irl")
+    agent = agent or default_agent(protocol)
     draws = cal.draws(max([v.posterior_draw or 0 for v in variants]) + 1, seed=seed)
     base = SharedControlConfig(time_limit=proto.time_limit)
-    studies = _VariantStudies(out, proto, participants, seed, cal, draws, base, agent, backend, progress)
+    studies = _VariantStudies(out, proto, participants, seed, cal, draws, base, agent, backend, progress,
+                              calibration or protocol)  # fmt: skip
     results: dict[str, dict[str, dict[str, float | None]]] = {}
     full: dict[str, dict[str, float | None]] = {}
     rows_of: dict[str, list[dict[str, Any]]] = {}

@@ -3,7 +3,8 @@
 Schema version 2:
 
 - ``meta(key PRIMARY KEY, value)``: ``schema_version``, ``protocol``, ``seed``, ``created_utc``, ``config`` (JSON)
-  and ``versions`` (JSON).
+  and ``versions`` (JSON); ``model`` (JSON, :func:`cosurgeon.study.model.record_model`): the population, agent and
+  model fingerprint that made the study (absent in databases from before it was recorded).
 - ``participants(participant PRIMARY KEY, seed, kind, params, block_order)``: ``kind`` is ``"simulated"`` or
   ``"person"``; ``params`` and ``block_order`` are JSON (the realised randomisation).
 - ``trials``: one row per completed trial, ``UNIQUE(participant, trial_index)``. It holds the block, phase, mode,
@@ -156,6 +157,19 @@ class StudyDB:
     def meta(self) -> dict[str, str]:
         """All meta entries."""
         return dict(self.conn.execute("SELECT key, value FROM meta").fetchall())
+
+    def get_meta_json(self, key: str) -> Any:
+        """The meta entry ``key`` decoded from JSON; None when there is none."""
+        row = self.conn.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return None if row is None else json.loads(row[0])
+
+    def set_meta_json(self, key: str, value: Any) -> None:
+        """Store ``value`` as JSON under the meta entry ``key`` (replacing it), in one transaction. Not for the
+        entries :meth:`bind` writes."""
+        if key in ("protocol", "seed", "created_utc", "config", "versions", "schema_version"):
+            raise ConfigError(f"the meta entry {key!r} is the study's own; bind() writes it")
+        with self.conn:
+            self.conn.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, json.dumps(value, default=str)))
 
     def bind(self, protocol: str, seed: int, config: dict[str, Any], versions: dict[str, str]) -> None:
         """Record which study this database holds, or check that a resumed run is the same study."""

@@ -180,8 +180,10 @@ def write_report(db_path: Path, out: Path) -> dict[str, Any]:
     """Write ``report.html``, ``report.json``, ``stats.csv`` and the figures (PNG and SVG) into ``out``.
 
     Returns:
-        The JSON-ready report: study metadata, per-DV statistics, the censored completion-time summary, the ratios to
-        FC, the obstacle interactions, the questionnaire summaries and the figure paths.
+        The JSON-ready report: study metadata, the population, agent and model that made the study (``model``,
+        :func:`cosurgeon.study.model.describe_model`; "not recorded" in older databases), per-DV statistics,
+        the censored completion-time summary, the ratios to FC, the obstacle interactions, the questionnaire
+        summaries and the figure paths.
     """
     _style()
     with optional_imports("study", what="the study report"):
@@ -209,8 +211,11 @@ def write_report(db_path: Path, out: Path) -> dict[str, Any]:
     completion_json = {
         m: {k: v for k, v in c.items() if k not in ("km_times", "km_survival")} for m, c in completion.items()
     }
+    from cosurgeon.study.model import describe_model
+
     report = {
-        "study": {k: (json.loads(v) if k in ("config", "versions") else v) for k, v in meta.items()},
+        "study": {k: (json.loads(v) if k in ("config", "versions", "model") else v) for k, v in meta.items()},
+        "model": describe_model(meta),
         "participants": int(frame["participant"].nunique()),
         "test_trials": len(frame),
         "remote": _remote_summary(frame),

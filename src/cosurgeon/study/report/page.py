@@ -137,6 +137,27 @@ def _remote_html(remote: dict[str, Any]) -> str:
     )
 
 
+def model_lines(model: dict[str, Any]) -> list[str]:
+    """The population, agent and model of the study (:func:`cosurgeon.study.model.describe_model`), as text lines."""
+    lines = [
+        f"population: {model.get('population', 'not recorded')}",
+        f"agent: {model.get('agent', 'not recorded')}",
+        f"model fingerprint: {model.get('digest', 'not recorded')} (commit {model.get('commit', 'not recorded')})",
+    ]
+    if model.get("trials_before_record"):
+        lines.append(f"  recorded when resumed after {model['trials_before_record']} trials of an unrecorded model")
+    for c in model.get("changes", []):
+        was = f"{str(c['from_digest'])[:12]} (commit {c['from_commit']})"
+        lines.append(f"  model changed after {c['trials_before']} trials (--allow-model-change): from {was}, "
+                     f"{'; '.join(c['differences'])}")  # fmt: skip
+    return lines
+
+
+def _model_html(model: dict[str, Any]) -> str:
+    """The population, agent and model of the study, one line each."""
+    return "<h2>Model</h2><ul>" + "".join(f"<li>{html.escape(line)}</li>" for line in model_lines(model)) + "</ul>"
+
+
 def _html(report: dict[str, Any], b64_figures: list[str], b64_questionnaire: list[str]) -> str:
     esc = html.escape
     study = report["study"]
@@ -160,6 +181,7 @@ overflow-x:auto}} .note{{color:#666}}</style></head><body>
 {report["participants"]} participants, {report["test_trials"]} test trials. Created {
         esc(str(study.get("created_utc")))
     }. Simulated participants give simulated results, not human data.</p>{_remote_html(report.get("remote", {}))}
+{_model_html(report.get("model", {}))}
 <h2>Definitions</h2><ul>{definitions}</ul>
 <h2>Figures</h2>{figures}
 <h2>Completion time, timeouts censored</h2>
