@@ -214,6 +214,10 @@ def test_study_cli_run_and_status(tmp_path: Path) -> None:
         "2",
         "--time-limit",
         "20",
+        "--agent",
+        "expert",
+        "--surgeons",
+        "documented",
     )
     assert "resume to continue" in out.stdout
     status = json.loads(run_cli("study", "status", "--db", str(db), "--json").stdout)
@@ -228,10 +232,15 @@ def test_study_cli_run_and_status(tmp_path: Path) -> None:
 
 def test_report_cli(tmp_path: Path) -> None:
     db = tmp_path / "study.db"
-    run_cli("study", "run", "--protocol", "dvrk", "--participants", "3", "--db", str(db), "--time-limit", "15")
+    run_cli("study", "run", "--protocol", "dvrk", "--participants", "3", "--db", str(db), "--time-limit", "15",
+            "--agent", "expert", "--surgeons", "documented")  # fmt: skip
     out = tmp_path / "report"
-    assert "report of 3 participants" in run_cli("report", "--db", str(db), "--out", str(out)).stdout
+    text = run_cli("report", "--db", str(db), "--out", str(out)).stdout
+    assert "report of 3 participants" in text
+    assert "population: documented" in text and "agent: expert" in text and "model fingerprint: " in text
     rep = json.loads((out / "report.json").read_text())
+    assert rep["model"]["population"] == "documented" and rep["model"]["agent"] == "expert"
+    assert len(rep["model"]["digest"]) == 64 and rep["model"]["commit"]
     assert rep["participants"] == 3 and rep["test_trials"] == 36 and rep["study"]["protocol"] == "dvrk"
     assert set(rep["statistics"]) == {
         "completion_time",
@@ -246,6 +255,7 @@ def test_report_cli(tmp_path: Path) -> None:
         assert (out / f"{name}.png").stat().st_size > 10_000 and (out / f"{name}.svg").is_file()
     page = (out / "report.html").read_text()
     assert "data:image/png;base64," in page and "Descriptives" in page and "mujoco" in page
+    assert f"model fingerprint: {rep['model']['digest']}" in page
     assert (out / "stats.csv").read_text().startswith("dv,")
 
 

@@ -41,7 +41,8 @@ def test_a_person_study_over_ros_stores_a_trial_with_the_consoles_marks_and_resu
     # Start the trial, mark a collision 2 s in, confirm the placement, stop before the next trial.
     keys.write_text("start s\n2.0 c\npending y\nstart q\n")
     args = ["study", "run", "--protocol", "dvrk", "--robot", f"crtk:{server.arm}", "--operator", "simulated",
-            "--participant", "3", "--db", str(db), "--time-limit", "90", "--console-keys", str(keys)]  # fmt: skip
+            "--participant", "3", "--db", str(db), "--time-limit", "90", "--console-keys", str(keys),
+            "--agent", "expert"]  # fmt: skip
     first = _cli(*args)
     assert first.returncode == 0, first.stderr[-3000:]
     assert "stopped before trial 2; run the same command again" in first.stderr

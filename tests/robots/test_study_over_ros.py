@@ -29,7 +29,8 @@ def _stored(db: Path) -> list[tuple[int, int, str]]:
 
 def _study(env: dict[str, str], arm: str, db: Path, *extra: str) -> subprocess.Popen[str]:
     cmd = [sys.executable, "-m", "cosurgeon.cli.main", "study", "run", "--protocol", "dvrk", "--participants", "1",
-           "--robot", f"crtk:{arm}", "--db", str(db), "--time-limit", "4", "--no-agent-alone", *extra]  # fmt: skip
+           "--robot", f"crtk:{arm}", "--db", str(db), "--time-limit", "4", "--no-agent-alone",
+           "--agent", "expert", "--surgeons", "documented", *extra]  # fmt: skip
     return subprocess.Popen(cmd, env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

@@ -31,7 +31,7 @@ def test_a_second_holder_is_refused_with_the_owner_and_the_lock_is_freed_after(t
 
 def _study_run(db: Path, *extra: str) -> subprocess.Popen[str]:
     cmd = [sys.executable, "-m", "cosurgeon.cli.main", "study", "run", "--protocol", "dvrk", "--participants", "1",
-           "--db", str(db), "--no-agent-alone", *extra]  # fmt: skip
+           "--db", str(db), "--no-agent-alone", "--agent", "expert", "--surgeons", "documented", *extra]  # fmt: skip
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
