@@ -30,7 +30,12 @@ def web() -> None:
 @click.option("--host", default="127.0.0.1", show_default=True, help="Address to listen on (0.0.0.0: every one).")
 @click.option("--port", type=click.IntRange(0, 65535), default=8080, show_default=True, help="TCP port.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Study seed (block orders, trial seeds).")
-@click.option("--agent", default="expert", show_default=True, help="'expert' or a checkpoint / shipped agent.")
+@click.option(
+    "--agent",
+    default=None,
+    help="'expert' or a checkpoint / shipped agent [default: the paper's agent of --protocol: dvrk tgail, simulation "
+    "maxent-irl, as `study run`].",
+)
 @click.option(
     "--time-limit",
     type=click.FloatRange(min=1.0),
@@ -54,7 +59,7 @@ def web_serve(
     host: str,
     port: int,
     seed: int,
-    agent: str,
+    agent: str | None,
     time_limit: float | None,
     tlx: bool,
     stale_ms: float,
@@ -63,8 +68,11 @@ def web_serve(
     """Serve the study: prints the experimenter's link, then runs until Ctrl-C."""
     require("starlette", "web", what="the study server")
     require("uvicorn", "web", what="the study server")
+    from cosurgeon.study.model import default_agent
     from cosurgeon.web.app import Limits
     from cosurgeon.web.server import ServeConfig, serve
+
+    agent = agent or default_agent(protocol)
 
     cfg = ServeConfig(
         db_path,
