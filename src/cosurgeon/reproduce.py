@@ -333,7 +333,7 @@ def _register(
     for q in scored["quantities"]:
         if q["outcome"] == "miss":
             say(f"{protocol}: miss: {q['mode'].upper()} {q['metric']} predicted {q['prediction']:.3g} "
-                f"[{q['interval'][0]:.3g}, {q['interval'][1]:.3g}], paper {q['target']:.3g}")  # fmt: skip
+                f"[{q['interval'][0]:.3g}, {q['interval'][1]:.3g}], paper {_num(q['target'])}")  # fmt: skip
     return scored
 
 
@@ -548,6 +548,12 @@ def _study_html(
     )
 
 
+def _num(x: Any) -> str:
+    from cosurgeon.study.registration import _num as num
+
+    return num(x)
+
+
 def _iv(x: Any) -> str:
     return "&ndash;" if not x or x[0] is None else f"[{x[0]:.3g}, {x[1]:.3g}]"
 
@@ -564,7 +570,7 @@ def _predictions_html(study: str, res: dict[str, Any]) -> str:
     for q in scored.get("quantities", []):
         c = cells.get((q["mode"], q["metric"]), {})
         ivs = c.get("intervals") or {}
-        paper = "&ndash;" if q["target"] is None else f"{q['target']:.3g}"
+        paper = "&ndash;" if q["target"] is None else _num(q["target"])
         flag = " class='warn'" if q["outcome"] == "miss" else ""
         prow.append(f"<tr{flag}><td>{q['mode'].upper()}</td><td>{esc(q['metric'])}</td><td>{esc(q['role'])}</td>"
                     f"<td>{q['prediction']:.3g}</td><td>{_iv(q['interval'])}</td><td>{_iv(ivs.get('posterior'))}</td>"

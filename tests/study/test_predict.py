@@ -168,3 +168,22 @@ def test_the_prediction_table_scores_the_combined_interval() -> None:
     assert t["intervals"]["assumptions"] == [80.0, 80.0] and t["intervals"]["posterior"] == [80.0, 82.0]
     assert t["interval"][0] == pytest.approx(77.0) and t["interval"][1] == pytest.approx(80 + (4 + 9) ** 0.5)
     assert t["paper_inside_interval"] is False  # under the old rule (min/max with the 2-person 70 s) it spanned 70-80
+
+
+def test_per_condition_success_and_obstacle_interaction_follow_the_papers_words() -> None:
+    """The dVRK study's conditions (co, cw, fo, fw) get their own success and time; the obstacle interaction is the
+    fraction of a mode's physical-obstacle trials with a contact (the visual obstacle cannot be touched)."""
+    from cosurgeon.study.predict import condition_code
+
+    def row(p: int, target: str, obstacle: str, ok: bool, contacts: int, t: float = 50.0) -> dict[str, object]:
+        return {**_row(p, "sup", t, success=ok), "target": target, "obstacle": obstacle, "obstacle_contacts": contacts}
+
+    rows = [row(0, "far", "physical", False, 2), row(1, "far", "physical", True, 0), row(0, "close", "visual", True, 0),
+            row(1, "close", "none", True, 0, t=30.0), row(0, "far", "none", True, 0)]  # fmt: skip
+    s = summarise_study(rows)["sup"]
+    assert [condition_code(t, o) for t, o in (("close", "visual"), ("close", "none"), ("far", "physical"))] == [
+        "co", "cw", "fo"]  # fmt: skip
+    assert s["success@fo"] == 0.5 and s["success@co"] == 1.0 and s["completion_time_s@cw"] == 30.0
+    assert s["obstacle_interaction"] == 0.5  # one of the two physical-obstacle trials touched it
+    one = summarise_study([row(0, "far", "none", True, 0)])["sup"]
+    assert "success@fw" not in one and "obstacle_interaction" not in one  # one condition, no physical obstacle

@@ -163,3 +163,25 @@ def test_a_small_real_record_scored_against_its_own_study(tmp_path: Path, capsys
     assert {q["outcome"] for q in scored["quantities"]} == {"hit"}  # the study is the prediction itself
     assert {c["outcome"] for c in scored["comparisons"]} == {"not tested"}  # one participant: no statistics
     assert main(["study", "compare", str(rec), "--against", str(tmp_path / "none.db")]) == 2
+
+
+def test_the_papers_words_as_targets_and_the_fresh_rounds_comparisons(installed: dict[str, Any]) -> None:
+    """SEG-A's far-with-obstacle success is the paper's 85 %; "near 100 %" is a range a prediction's interval must
+    reach; clutch time and the obstacle interactions' order are declared comparisons with the paper's words."""
+    assert reg._hit([0.8, 0.9], 0.85) == "hit" and reg._hit([0.6, 0.8], 0.85) == "miss"
+    assert reg._hit([0.85, 0.97], (0.95, 1.0)) == "hit" and reg._hit([0.7, 0.9], (0.95, 1.0)) == "miss"
+    targets = reg._paper_targets("dvrk", "transfer")
+    assert targets["seg-a"]["success@fo"] == 0.85 and targets["sup"]["success@fo"] == (0.95, 1.0)
+    res = _result()
+    res["predictions"]["sup"]["obstacle_interaction"] = _cell(0.9, 0.8, 1.0)
+    res["predictions"]["seg-a"]["obstacle_interaction"] = _cell(0.3, 0.1, 0.5)
+    res["predictions"]["fc"]["obstacle_interaction"] = _cell(0.0, 0.0, 0.05)
+    rec = reg.build_record(res, installed, "")
+    scored = {c["id"]: c for c in reg.score(rec, "paper", installed=installed)["comparisons"]}
+    assert scored["obstacle_interaction:fc-seg-a"]["expected"] == "less"  # predicted: FC touches least
+    assert scored["obstacle_interaction:fc-seg-a"]["outcome"] == "disagree"  # the paper: highest in FC
+    assert scored["obstacle_interaction:seg-a-sup"]["outcome"] == "disagree"
+    assert scored["clutch_time:sup-fc"]["expected"] is None  # no clutch interval in this made-up result
+    rows = [{"phase": "test", "participant": 0, "mode": "fc", "obstacle": "physical", "obstacle_contacts": 3},
+            {"phase": "test", "participant": 0, "mode": "fc", "obstacle": "none", "obstacle_contacts": 1}]  # fmt: skip
+    assert reg._participant_values(rows, "obstacle_interaction") == {0: {"fc": 1.0}}  # the visual trial is left out

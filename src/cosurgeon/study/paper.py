@@ -90,6 +90,12 @@ REDUCTION_VS_FC_PERCENT: dict[str, float] = {"completion_time": 31.7, "human_inp
 #: Section IV-B: "despite the presence of a far obstacle, SEG-A exhibited an 85% success rate, a notable decrease
 #: compared to other tasks, which all achieved near 100%" (a note only: no table of it).
 _DVRK_NOTE = "SEG-A succeeded in 85% of far-with-obstacle trials, the other conditions near 100%"
+#: The same sentence as per-condition success targets (conditions of Fig. 6: co, cw, fo, fw). SEG-A's far-with-obstacle
+#: success is 0.85; "near 100%" is read, before any comparison, as 19 or 20 of the 20 participants' trials: [0.95, 1].
+DVRK_CONDITION_SUCCESS: dict[str, dict[str, float | tuple[float, float]]] = {
+    m: {c: (0.85 if (m, c) == ("seg-a", "fo") else (0.95, 1.0)) for c in ("co", "cw", "fo", "fw")}
+    for m in ("sup", "seg-a", "fc")
+}
 
 _SIMULATION_NOTE = (
     "completion time: SUP faster than FC (p = 0.055), similar to SEG-S (p = 0.118); the paper gives "
@@ -104,7 +110,8 @@ class Verdict:
 
     Attributes:
         protocol: ``"dvrk"`` or ``"simulation"``.
-        measure: ``"completion_time"``, ``"human_input"`` or ``"success"``.
+        measure: ``"completion_time"``, ``"human_input"``, ``"success"``, ``"clutch_time"`` or
+            ``"obstacle_interaction"``.
         a, b: the modes compared.
         verdict: ``"less"`` (a's measure is lower than b's), ``"greater"`` or ``"similar"``, as the paper words it.
         p: the p-value as the paper prints it (``""`` where it prints none).
@@ -138,6 +145,16 @@ VERDICTS: tuple[Verdict, ...] = (
     Verdict("dvrk", "human_input", "sup", "seg-a", "less", "p = 0.005",
             f'{_DVRK_TIME}: "SUP [...] requires the least operator\'s input (0.047, 0.029) compared to FC (p < 0.001) '
             'and SEG-A (p = 0.005)"'),
+    Verdict("dvrk", "clutch_time", "sup", "fc", "less", "",
+            'Section V: "the use of clutch significantly decreased in SEG-A and SUP compared to FC"'),
+    Verdict("dvrk", "clutch_time", "seg-a", "fc", "less", "",
+            'Section V: "the use of clutch significantly decreased in SEG-A and SUP compared to FC"'),
+    Verdict("dvrk", "obstacle_interaction", "fc", "seg-a", "greater", "",
+            'Section IV-B: "The likelihood of obstacle interaction varied across modes: it was highest in FC, reduced '
+            'in SEG-A, and minimum in SUP"'),
+    Verdict("dvrk", "obstacle_interaction", "seg-a", "sup", "greater", "",
+            'Section IV-B: "The likelihood of obstacle interaction varied across modes: it was highest in FC, reduced '
+            'in SEG-A, and minimum in SUP"'),
     Verdict("simulation", "completion_time", "sup", "fc", "less", "p = 0.055",
             'Section II-D: "We found that SUP is faster than FC (p = 0.055) and similar to SEG-S (p = 0.118)"'),
     Verdict("simulation", "completion_time", "sup", "seg-s", "similar", "p = 0.118",

@@ -81,6 +81,7 @@ __all__ = [
     "VARIANTS",
     "SpeedScaledAgent",
     "Variant",
+    "condition_code",
     "interval_sources",
     "predict",
     "predicted_cells",
@@ -218,17 +219,42 @@ def speed_scaled_agent(spec: str, scale: float, config: SharedControlConfig) -> 
     return agent if scale == 1.0 else SpeedScaledAgent(agent, scale)
 
 
+def condition_code(target: Any, obstacle: Any) -> str:
+    """The paper's name of a dVRK condition (Fig. 6): ``c``/``f`` for the close or far peg, then ``o`` with an
+    obstacle (visual or physical) or ``w`` without: ``co``, ``cw``, ``fo``, ``fw``."""
+    return f"{str(target)[:1]}{'w' if str(obstacle) == 'none' else 'o'}"
+
+
+def _by_condition(tests: Sequence[Mapping[str, Any]], m: str) -> dict[str, float | None]:
+    """Per condition of mode ``m`` (:func:`condition_code`): ``success@<c>`` (the fraction of its trials that
+    succeeded) and ``completion_time_s@<c>`` (the mean over its placed trials), pooled over participants."""
+    out: dict[str, float | None] = {}
+    conds = sorted({condition_code(r.get("target"), r.get("obstacle")) for r in tests if str(r["mode"]) == m})
+    for c in conds:
+        sub = [r for r in tests if str(r["mode"]) == m and condition_code(r.get("target"), r.get("obstacle")) == c]
+        times = [float(r["completion_time"]) for r in sub if r.get("placed") and r.get("completion_time") is not None]
+        out[f"success@{c}"] = float(np.mean([float(bool(r.get("success"))) for r in sub])) if sub else None
+        out[f"completion_time_s@{c}"] = float(np.mean(times)) if times else None
+    return out
+
+
 def summarise_study(
     rows: Sequence[Mapping[str, Any]], blocks: bool = False, participants: int | None = None
 ) -> dict[str, dict[str, float | None]]:
     """``{mode: {metric: value}}`` (:data:`METRICS`, and :data:`BLOCK_METRIC` with ``blocks``) from a study's trial
-    rows; None where it cannot be computed. ``participants``: only the first that many (indices below it)."""
+    rows; None where it cannot be computed. ``participants``: only the first that many (indices below it).
+
+    Protocols with more than one condition (the dVRK study's co, cw, fo, fw) add, per mode, ``success@<c>`` and
+    ``completion_time_s@<c>`` for each condition (:func:`_by_condition`); protocols with the physical obstacle add
+    ``obstacle_interaction``, the fraction of the mode's physical-obstacle trials with at least one contact (the
+    paper's "likelihood of obstacle interaction", IV-B; :func:`cosurgeon.study.metrics.obstacle_interactions`)."""
     from cosurgeon.study.metrics import ratios_to_control
 
     tests = [r for r in rows if r.get("phase") == "test"]
     if participants is not None:
         tests = [r for r in tests if int(r["participant"]) < participants]
     modes = sorted({str(r["mode"]) for r in tests})
+    several = len({condition_code(r.get("target"), r.get("obstacle")) for r in tests}) > 1
     per: dict[Any, dict[str, dict[str, list[float]]]] = {}
     for r in tests:
         cell = per.setdefault(r["participant"], {}).setdefault(str(r["mode"]), {"t": [], "h": [], "all": [], "ok": []})
@@ -259,10 +285,17 @@ def summarise_study(
         if blocks:
             block = [float(np.sum(c[m]["all"])) for c in per.values() if m in c and c[m]["all"]]
             out[m][BLOCK_METRIC] = float(np.mean(block)) if block else None
+        physical = [r for r in sub if r.get("obstacle") == "physical"]
+        if physical:
+            out[m]["obstacle_interaction"] = float(np.mean([float((r.get("obstacle_contacts") or 0) > 0)
+                                                            for r in physical]))  # fmt: skip
+        if several:
+            out[m].update(_by_condition(tests, m))
     return out
 
 
-_ROW_KEYS = ("phase", "participant", "mode", "placed", "completion_time", "success", "human_input", "clutch_time")
+_ROW_KEYS = ("phase", "participant", "mode", "placed", "completion_time", "success", "human_input", "clutch_time",
+             "target", "obstacle", "obstacle_contacts")  # fmt: skip
 
 
 def sampling_intervals(
@@ -464,11 +497,12 @@ def _prediction_table(
     variants' values (``results``, the same first people each) and their paired differences from the calibrated
     variant, the intervals per source (:func:`interval_sources`; ``interval`` is the combined one), the paper's value
     (``paper``) and whether it lies inside the combined interval."""
-    metrics = (*METRICS, BLOCK_METRIC) if blocks else METRICS
+    base_metrics = (*METRICS, BLOCK_METRIC) if blocks else METRICS
     table: dict[str, dict[str, Any]] = {}
     for m in modes:
         table[m] = {}
-        for metric in metrics:
+        extra = [k for k in full.get(m, {}) if k not in base_metrics]  # per condition, obstacle interaction
+        for metric in (*base_metrics, *extra):
             vals = {name: res.get(m, {}).get(metric) for name, res in results.items()}
             base = vals.get("calibrated")
             diffs = {name: (None if x is None or base is None else float(x) - float(base))

@@ -65,6 +65,8 @@ MEASURE_METRICS: dict[str, str] = {
     "completion_time": "completion_time_s",
     "human_input": "human_input_ratio",
     "success": "success",
+    "clutch_time": "clutch_time_s",
+    "obstacle_interaction": "obstacle_interaction",
 }
 _WORDS = {"less": "<", "greater": ">", "similar": "~"}
 _TESTS = {
@@ -74,6 +76,10 @@ _TESTS = {
     "ANOVA + Fisher's LSD, or Friedman + Wilcoxon), alpha 0.05",
     "success": "the paper's pipeline on participant success fractions (Shapiro-Wilk; one-way ANOVA + Fisher's LSD, "
     "or Friedman + Wilcoxon), alpha 0.05",
+    "clutch_time": "the paper's pipeline on participant means of clutch time per trial (Shapiro-Wilk; one-way ANOVA "
+    "+ Fisher's LSD, or Friedman + Wilcoxon), alpha 0.05; the paper gives its verdict in words, without a p-value",
+    "obstacle_interaction": "the paper's pipeline on each participant's fraction of physical-obstacle trials with a "
+    "contact, alpha 0.05; the paper states only the order of the modes, without a test",
 }
 ALPHA = 0.05
 #: FC's metrics the calibration was fitted to (:data:`cosurgeon.study.calibration.FC_TARGETS`): scored like the
@@ -271,19 +277,35 @@ def load_record(path: Path) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------------------------------------ scoring a record
-def _paper_targets(protocol: str, reading: str) -> dict[str, dict[str, float]]:
+def _paper_targets(protocol: str, reading: str) -> dict[str, dict[str, float | tuple[float, float]]]:
+    """The paper's values per mode and metric: its means (:func:`~cosurgeon.study.predict._paper_values`) and, for
+    the dVRK study, its per-condition success as it words it (:data:`cosurgeon.study.paper.DVRK_CONDITION_SUCCESS`;
+    a range where it says "near 100%")."""
+    from cosurgeon.study.paper import DVRK_CONDITION_SUCCESS
     from cosurgeon.study.predict import _paper_values
 
-    return _paper_values(protocol, reading)
+    out: dict[str, dict[str, float | tuple[float, float]]] = {m: dict(v) for m, v in
+                                                              _paper_values(protocol, reading).items()}  # fmt: skip
+    if protocol == "dvrk":
+        for m, conds in DVRK_CONDITION_SUCCESS.items():
+            for c, t in conds.items():
+                out.setdefault(m, {})[f"success@{c}"] = t
+    return out
 
 
-def _hit(interval: Sequence[float | None], target: float | None) -> str:
+def _hit(interval: Sequence[float | None], target: Any) -> str:
+    """``hit`` when the target (a value, or a ``[lo, hi]`` range the paper's words give) lies inside the interval
+    (a range: overlaps it), ends included; else ``miss``; ``no target`` or ``no prediction`` without either."""
     lo, hi = interval
-    if target is None or not math.isfinite(target):
+    if isinstance(target, list | tuple):
+        tlo, thi = float(target[0]), float(target[1])
+    elif target is None or not math.isfinite(float(target)):
         return "no target"
+    else:
+        tlo = thi = float(target)
     if lo is None or hi is None:
         return "no prediction"
-    return "hit" if float(lo) <= target <= float(hi) else "miss"
+    return "hit" if float(lo) <= thi and tlo <= float(hi) else "miss"
 
 
 def _db_rows(db: Path) -> tuple[list[dict[str, Any]], str, bool]:
@@ -302,7 +324,8 @@ def _db_rows(db: Path) -> tuple[list[dict[str, Any]], str, bool]:
 
 
 _DB_COLUMNS = {"completion_time_s": "completion_time", "human_input_ratio": "human_input", "success": "success",
-               "clutch_time_s": "clutch_time", "block_time_s": "completion_time"}  # fmt: skip
+               "clutch_time_s": "clutch_time", "block_time_s": "completion_time",
+               "obstacle_interaction": "obstacle_contacts"}  # fmt: skip
 
 
 def _participant_values(rows: Sequence[Mapping[str, Any]], metric: str) -> dict[Any, dict[str, float]]:
@@ -313,9 +336,13 @@ def _participant_values(rows: Sequence[Mapping[str, Any]], metric: str) -> dict[
     for r in rows:
         if r.get("phase") != "test" or (metric == "completion_time_s" and not r.get("placed")):
             continue
+        if metric == "obstacle_interaction" and r.get("obstacle") != "physical":
+            continue
         v = r.get(col)
         if v is None or not math.isfinite(float(v)):
             continue
+        if metric == "obstacle_interaction":
+            v = float(float(v) > 0)
         acc.setdefault(r["participant"], {}).setdefault(str(r["mode"]), []).append(float(v))
     agg = sum if metric == "block_time_s" else (lambda vs: sum(vs) / len(vs))
     return {p: {m: float(agg(vs)) for m, vs in modes.items()} for p, modes in acc.items()}
@@ -432,6 +459,8 @@ def score(
 
 
 def _num(x: Any) -> str:
+    if isinstance(x, list | tuple):
+        return f"[{_num(x[0])}, {_num(x[1])}]"
     return "n/a" if x is None else f"{float(x):.3g}"
 
 
