@@ -442,7 +442,7 @@ _NO_RATIONALE = "Assumption; no rationale was recorded with this prior."
 _KNOB_BASIS: dict[str, str] = {
     "pause_scale": f"{_NO_RATIONALE} The pauses' sizes have no source (D'Angelo et al. 2015 give only the form), and "
     "the range reaches far upwards: the documented model's FC trial took 38 s against the paper's 92.1 s "
-    "(docs/shared-control.md); the dVRK fit's median is 5.9 (docs/study.md).",
+    "(docs/shared-control.md); the dVRK fit's median (r3) is 8.1 (docs/study.md).",
     "movement_scale": f"{_NO_RATIONALE} The documented Fitts' a and b are those of hand pointing (MacKenzie 1992); "
     "teleoperation is slower (Draper et al. 1999), hence more room upwards than downwards. The simulation study's "
     "per-transfer reading piles up at its top (docs/study.md).",
