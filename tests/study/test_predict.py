@@ -187,3 +187,15 @@ def test_per_condition_success_and_obstacle_interaction_follow_the_papers_words(
     assert s["obstacle_interaction"] == 0.5  # one of the two physical-obstacle trials touched it
     one = summarise_study([row(0, "far", "none", True, 0)])["sup"]
     assert "success@fw" not in one and "obstacle_interaction" not in one  # one condition, no physical obstacle
+
+
+def test_intervals_stay_within_what_a_metric_can_take() -> None:
+    """Paired differences of a few people can add up past a fraction's bounds; the table cuts them to [0, 1]."""
+    from cosurgeon.study.predict import _prediction_table, metric_range
+
+    results = {"calibrated": {"sup": {"success": 0.5}}, "d-half": {"sup": {"success": 1.0}},
+               "agent-fast": {"sup": {"success": 0.0}}}  # fmt: skip
+    t = _prediction_table(["sup"], False, results, {"sup": {"success": 0.9}}, {}, {"sup": {"success": [0.7, 1.0]}},
+                          [])["sup"]["success"]  # fmt: skip
+    assert t["intervals"]["assumptions"] == [0.4, 1.0] and t["interval"][1] == 1.0 and t["interval"][0] >= 0.0
+    assert metric_range("success@fo") == (0.0, 1.0) and metric_range("clutch_time_s")[1] == float("inf")

@@ -83,6 +83,7 @@ __all__ = [
     "Variant",
     "condition_code",
     "interval_sources",
+    "metric_range",
     "predict",
     "predicted_cells",
     "sampling_intervals",
@@ -484,6 +485,22 @@ def _variant_rows(
     return rows
 
 
+def metric_range(metric: str) -> tuple[float, float]:
+    """The values a metric can take: fractions (success, the obstacle interaction) in [0, 1], the others (times, the
+    human-input ratio) at least 0."""
+    fraction = metric.startswith("success") or metric == "obstacle_interaction"
+    return (0.0, 1.0) if fraction else (0.0, math.inf)
+
+
+def _clip(iv: list[float] | None, metric: str) -> list[float] | None:
+    """An interval cut to the metric's range (:func:`metric_range`): a combination of paired differences can reach
+    past it (a success above 1), which no study can give. Records from r4 on; r3's were registered unclipped."""
+    if iv is None:
+        return None
+    lo, hi = metric_range(metric)
+    return [min(max(iv[0], lo), hi), min(max(iv[1], lo), hi)]
+
+
 def _prediction_table(
     modes: Sequence[str],
     blocks: bool,
@@ -511,6 +528,7 @@ def _prediction_table(
             ivs = interval_sources(pred, {k: d for k, d in diffs.items() if k in posterior_names},
                                    {k: d for k, d in diffs.items() if k not in posterior_names},
                                    sampling.get(m, {}).get(metric))  # fmt: skip
+            ivs = {k: _clip(iv, metric) for k, iv in ivs.items()}
             lo, hi = ivs["combined"] or (None, None)
             pv = paper.get(m, {}).get(metric)
             inside = None if pv is None or lo is None or hi is None else bool(lo <= pv <= hi)
