@@ -451,6 +451,8 @@ def test_runs_through_the_shared_control_runner() -> None:
 #: checkpoints, since retrained; kept as test fixtures so that these traces stay what they were).
 _FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "agents"
 _TRACED_PAIR = f"{_FIXTURES / 'tgail-20261213'}+{_FIXTURES / 'tgail-close-20261213'}"
+#: The dVRK calibration the traced trials were read with (r1's, shipped until model r3; registered/REVISIONS.md).
+_TRACED_CALIBRATION = _FIXTURES.parent / "calibrations" / "dvrk-r1.json"
 
 
 def test_seg_a_surgeon_plans_from_where_the_agent_left_the_tool() -> None:
@@ -464,7 +466,7 @@ def test_seg_a_surgeon_plans_from_where_the_agent_left_the_tool() -> None:
     from cosurgeon.study.runner import SurgeonSource, trial_seed
     from cosurgeon.trial.loop import run_trial
 
-    source = SurgeonSource(load_calibration("dvrk").factory())
+    source = SurgeonSource(load_calibration(_TRACED_CALIBRATION).factory())
     person = source.participants(0, 4)[1]
     cfg = SharedControlConfig(time_limit=300.0)  # the dVRK protocol's
     agent = shared_control_agent(_TRACED_PAIR, cfg)
@@ -485,7 +487,7 @@ def test_after_two_missed_grasps_the_surgeon_backs_off_and_grasps_again() -> Non
     from cosurgeon.study.runner import SurgeonSource, trial_seed
     from cosurgeon.trial.loop import run_trial
 
-    source = SurgeonSource(load_calibration("dvrk").factory())
+    source = SurgeonSource(load_calibration(_TRACED_CALIBRATION).factory())
     person = source.participants(0, 4)[0]
     cfg = SharedControlConfig(time_limit=300.0)
     agent = shared_control_agent(_TRACED_PAIR, cfg)

@@ -8,20 +8,27 @@ Thin: it builds the robot (:func:`cosurgeon.robots.registry.make_robot` with its
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
+from cosurgeon.errors import ConfigError
 from cosurgeon.operators.base import Operator
 from cosurgeon.operators.registry import DEVICES, device_operator, make_operator
 from cosurgeon.trial.console import ExperimenterConsole
 
-__all__ = ["PersonOnRobot", "cooked", "person_on_robot_options"]
+__all__ = ["ClickPrompter", "PersonOnRobot", "cooked", "person_on_robot_options"]
 
 F = TypeVar("F", bound=Callable[..., Any])
+T = TypeVar("T")
+
+if TYPE_CHECKING:
+    _ParamType = click.ParamType[Any, Any]
+else:
+    _ParamType = click.ParamType
 
 
 @dataclass(frozen=True)
@@ -118,3 +125,39 @@ def person_on_robot_options(f: F) -> F:
         "a scene source on /<ARM>/cosurgeon/scene (a tracker, the virtual dVRK's physics).",
     )(f)
     return f
+
+
+class _Answer(_ParamType):
+    """An answer typed at the prompt, checked by a parse function; a refused one is asked again with its message."""
+
+    name = "rating"
+
+    def __init__(self, parse: Callable[[Any], Any]) -> None:
+        self.parse = parse
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        try:
+            return self.parse(value)
+        except ConfigError as exc:
+            self.fail(str(exc), param, ctx)
+
+
+class ClickPrompter:
+    """A :class:`cosurgeon.study.forms.Prompter` at the terminal; ``err`` sends the prompts to stderr (for --json)."""
+
+    def __init__(self, err: bool = False) -> None:
+        self.err = err
+
+    def say(self, text: str) -> None:
+        click.echo(text, err=self.err)
+
+    def ask(self, question: str, parse: Callable[[Any], T]) -> T:
+        answer: T = click.prompt(question, type=_Answer(parse), err=self.err)
+        return answer
+
+    def choose(
+        self, question: str, options: Sequence[str], *, show_options: bool = True, case_sensitive: bool = True
+    ) -> str:
+        choice = click.Choice(list(options), case_sensitive=case_sensitive)
+        picked: str = click.prompt(question, type=choice, show_choices=show_options, err=self.err)
+        return picked

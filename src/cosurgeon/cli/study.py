@@ -7,7 +7,6 @@ Thin: parse, call :mod:`cosurgeon.study` (the runner, :mod:`~cosurgeon.study.exp
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -16,8 +15,8 @@ import click
 
 from cosurgeon.cli.backend_options import backend_from_options, backend_options
 from cosurgeon.cli.common import DEVICES, emit_json
-from cosurgeon.cli.person import PersonOnRobot, cooked, person_on_robot_options
-from cosurgeon.errors import ConfigError, CosurgeonError
+from cosurgeon.cli.person import ClickPrompter, PersonOnRobot, cooked, person_on_robot_options
+from cosurgeon.errors import CosurgeonError
 from cosurgeon.operators.registry import device_operator
 
 T = TypeVar("T")
@@ -26,46 +25,6 @@ T = TypeVar("T")
 # ParamType is generic since click 8.4; pyproject allows 8.1, where subscripting it fails at run time.
 if TYPE_CHECKING:
     from cosurgeon.study.model import Population
-
-    _ParamType = click.ParamType[Any, Any]
-else:
-    _ParamType = click.ParamType
-
-
-class _Answer(_ParamType):
-    """An answer typed at the prompt, checked by a parse function; a refused one is asked again with its message."""
-
-    name = "rating"
-
-    def __init__(self, parse: Callable[[Any], Any]) -> None:
-        self.parse = parse
-
-    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
-        try:
-            return self.parse(value)
-        except ConfigError as exc:
-            self.fail(str(exc), param, ctx)
-
-
-class ClickPrompter:
-    """A :class:`cosurgeon.study.forms.Prompter` at the terminal; ``err`` sends the prompts to stderr (for --json)."""
-
-    def __init__(self, err: bool = False) -> None:
-        self.err = err
-
-    def say(self, text: str) -> None:
-        click.echo(text, err=self.err)
-
-    def ask(self, question: str, parse: Callable[[Any], T]) -> T:
-        answer: T = click.prompt(question, type=_Answer(parse), err=self.err)
-        return answer
-
-    def choose(
-        self, question: str, options: Sequence[str], *, show_options: bool = True, case_sensitive: bool = True
-    ) -> str:
-        choice = click.Choice(list(options), case_sensitive=case_sensitive)
-        picked: str = click.prompt(question, type=choice, show_choices=show_options, err=self.err)
-        return picked
 
 
 @click.group()

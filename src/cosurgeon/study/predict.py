@@ -62,6 +62,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cosurgeon.errors import ConfigError
+from cosurgeon.study.intervals import (
+    BOOTSTRAP,
+    INTERVAL_METHOD,
+    INTERVAL_SOURCES,
+    STUDY_SIZES,
+    clip,
+    interval_sources,
+    metric_range,
+    sampling_intervals,
+)
+from cosurgeon.study.summary import BLOCK_METRIC, METRICS, condition_code, summarise_study
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
@@ -90,23 +101,6 @@ __all__ = [
     "speed_scaled_agent",
     "summarise_study",
 ]
-
-METRICS = ("completion_time_s", "success", "human_input_ratio", "clutch_time_s")
-#: The extra metric of protocols whose blocks repeat attempts until three successes.
-BLOCK_METRIC = "block_time_s"
-#: The sources of uncertainty each prediction's interval is reported for (module docstring), and their combination.
-INTERVAL_SOURCES = ("posterior", "assumptions", "sampling", "combined")
-#: How the intervals are made, in one line (recorded in each result and registered record).
-INTERVAL_METHOD = (
-    "combined = prediction -/+ root sum of squares of three sources: posterior (paired differences "
-    "of posterior-draw variants), assumptions (paired differences of the other variants; none: no "
-    "width), sampling (95 % bootstrap over participants at the paper's study size)"
-)
-#: Bootstrap resamples of the sampling interval.
-BOOTSTRAP = 2000
-#: The paper's participant counts (Section II-C: eight; Section III-A: 20): the sampling interval is for a study of
-#: this size.
-STUDY_SIZES = {"simulation": 8, "dvrk": 20}
 
 
 @dataclass(frozen=True)
@@ -220,184 +214,6 @@ def speed_scaled_agent(spec: str, scale: float, config: SharedControlConfig) -> 
     return agent if scale == 1.0 else SpeedScaledAgent(agent, scale)
 
 
-def condition_code(target: Any, obstacle: Any) -> str:
-    """The paper's name of a dVRK condition (Fig. 6): ``c``/``f`` for the close or far peg, then ``o`` with an
-    obstacle (visual or physical) or ``w`` without: ``co``, ``cw``, ``fo``, ``fw``."""
-    return f"{str(target)[:1]}{'w' if str(obstacle) == 'none' else 'o'}"
-
-
-def _by_condition(tests: Sequence[Mapping[str, Any]], m: str) -> dict[str, float | None]:
-    """Per condition of mode ``m`` (:func:`condition_code`): ``success@<c>`` (the fraction of its trials that
-    succeeded) and ``completion_time_s@<c>`` (the mean over its placed trials), pooled over participants."""
-    out: dict[str, float | None] = {}
-    conds = sorted({condition_code(r.get("target"), r.get("obstacle")) for r in tests if str(r["mode"]) == m})
-    for c in conds:
-        sub = [r for r in tests if str(r["mode"]) == m and condition_code(r.get("target"), r.get("obstacle")) == c]
-        times = [float(r["completion_time"]) for r in sub if r.get("placed") and r.get("completion_time") is not None]
-        out[f"success@{c}"] = float(np.mean([float(bool(r.get("success"))) for r in sub])) if sub else None
-        out[f"completion_time_s@{c}"] = float(np.mean(times)) if times else None
-    return out
-
-
-def summarise_study(
-    rows: Sequence[Mapping[str, Any]], blocks: bool = False, participants: int | None = None
-) -> dict[str, dict[str, float | None]]:
-    """``{mode: {metric: value}}`` (:data:`METRICS`, and :data:`BLOCK_METRIC` with ``blocks``) from a study's trial
-    rows; None where it cannot be computed. ``participants``: only the first that many (indices below it).
-
-    Protocols with more than one condition (the dVRK study's co, cw, fo, fw) add, per mode, ``success@<c>`` and
-    ``completion_time_s@<c>`` for each condition (:func:`_by_condition`); protocols with the physical obstacle add
-    ``obstacle_interaction``, the fraction of the mode's physical-obstacle trials with at least one contact (the
-    paper's "likelihood of obstacle interaction", IV-B; :func:`cosurgeon.study.metrics.obstacle_interactions`)."""
-    from cosurgeon.study.metrics import ratios_to_control
-
-    tests = [r for r in rows if r.get("phase") == "test"]
-    if participants is not None:
-        tests = [r for r in tests if int(r["participant"]) < participants]
-    modes = sorted({str(r["mode"]) for r in tests})
-    several = len({condition_code(r.get("target"), r.get("obstacle")) for r in tests}) > 1
-    per: dict[Any, dict[str, dict[str, list[float]]]] = {}
-    for r in tests:
-        cell = per.setdefault(r["participant"], {}).setdefault(str(r["mode"]), {"t": [], "h": [], "all": [], "ok": []})
-        if r.get("placed") and r.get("completion_time") is not None:
-            cell["t"].append(float(r["completion_time"]))
-        if r.get("completion_time") is not None:
-            cell["all"].append(float(r["completion_time"]))
-        cell["ok"].append(float(bool(r.get("success"))))
-        if r.get("human_input") is not None and math.isfinite(float(r["human_input"])):
-            cell["h"].append(float(r["human_input"]))
-    hand = {p: {m: float(np.mean(c["h"])) for m, c in cells.items() if c["h"]} for p, cells in per.items()}
-    has_fc = any("fc" in h for h in hand.values())
-    ratios: dict[str, dict[str, Any]] = ratios_to_control(hand, "fc") if has_fc else {}
-    if has_fc:
-        ratios["fc"] = {"ratio_of_means": 1.0}
-    out: dict[str, dict[str, float | None]] = {}
-    for m in modes:
-        sub = [r for r in tests if str(r["mode"]) == m]
-        times = [float(np.mean(c[m]["t"])) for c in per.values() if m in c and c[m]["t"]]
-        rates = [float(np.mean(c[m]["ok"])) for c in per.values() if m in c and c[m]["ok"]]
-        clutch = [float(r["clutch_time"]) for r in sub if r.get("clutch_time") is not None]
-        out[m] = {
-            "completion_time_s": float(np.mean(times)) if times else None,
-            "success": float(np.mean(rates)) if rates else None,
-            "human_input_ratio": ratios.get(m, {}).get("ratio_of_means"),
-            "clutch_time_s": float(np.mean(clutch)) if clutch else None,
-        }
-        if blocks:
-            block = [float(np.sum(c[m]["all"])) for c in per.values() if m in c and c[m]["all"]]
-            out[m][BLOCK_METRIC] = float(np.mean(block)) if block else None
-        physical = [r for r in sub if r.get("obstacle") == "physical"]
-        if physical:
-            out[m]["obstacle_interaction"] = float(np.mean([float((r.get("obstacle_contacts") or 0) > 0)
-                                                            for r in physical]))  # fmt: skip
-        if several:
-            out[m].update(_by_condition(tests, m))
-    return out
-
-
-_ROW_KEYS = ("phase", "participant", "mode", "placed", "completion_time", "success", "human_input", "clutch_time",
-             "target", "obstacle", "obstacle_contacts")  # fmt: skip
-
-
-def sampling_intervals(
-    rows: Sequence[Mapping[str, Any]],
-    size: int,
-    blocks: bool = False,
-    seed: int = 0,
-    n_boot: int = BOOTSTRAP,
-    level: float = 0.95,
-) -> dict[str, dict[str, list[float] | None]]:
-    """``{mode: {metric: [lo, hi]}}``: percentile bootstrap intervals of :func:`summarise_study`'s values for a study
-    of ``size`` participants drawn with replacement from the participants of ``rows`` (their test trials).
-
-    Each resample relabels its participants 0..size-1, so a participant drawn twice counts twice, and recomputes the
-    summary as the prediction itself is computed (the human-input ratio as a ratio of the resample's means). A metric
-    with fewer than half the resamples finite is None.
-
-    Args:
-        rows: a study's trial rows.
-        size: participants per resampled study (the paper's study size, :data:`STUDY_SIZES`).
-        blocks: also :data:`BLOCK_METRIC`.
-        seed: the bootstrap's seed.
-        n_boot: resamples.
-        level: the interval's coverage, in (0, 1).
-
-    Raises:
-        ConfigError: ``size`` or ``n_boot`` below 1, or ``level`` outside (0, 1).
-    """
-    if size < 1 or n_boot < 1 or not 0.0 < level < 1.0:
-        raise ConfigError(f"a bootstrap needs size >= 1, n_boot >= 1 and 0 < level < 1, got {size}, {n_boot}, {level}")
-    by: dict[int, list[dict[str, Any]]] = {}
-    for r in rows:
-        if r.get("phase") == "test":
-            by.setdefault(int(r["participant"]), []).append({k: r.get(k) for k in _ROW_KEYS})
-    people = sorted(by)
-    if not people:
-        return {}
-    rng = np.random.default_rng([seed, 29])
-    draws: dict[tuple[str, str], list[float]] = {}
-    for _ in range(n_boot):
-        picked = rng.integers(0, len(people), size)
-        sample = [{**r, "participant": j} for j, i in enumerate(picked) for r in by[people[int(i)]]]
-        for m, metrics in summarise_study(sample, blocks).items():
-            for metric, v in metrics.items():
-                if v is not None and math.isfinite(v):
-                    draws.setdefault((m, metric), []).append(float(v))
-    q = [100 * (1 - level) / 2, 100 * (1 + level) / 2]
-    out: dict[str, dict[str, list[float] | None]] = {}
-    for (m, metric), vals in draws.items():
-        ok = len(vals) >= n_boot / 2
-        out.setdefault(m, {})[metric] = [float(x) for x in np.percentile(vals, q)] if ok else None
-    return out
-
-
-def _side(values: Sequence[float], pred: float) -> list[float]:
-    """``[lo, hi]`` spanning ``values`` and ``pred``."""
-    return [min(pred, *values), max(pred, *values)] if values else [pred, pred]
-
-
-def interval_sources(
-    prediction: float | None,
-    posterior: Mapping[str, float | None],
-    assumptions: Mapping[str, float | None],
-    sampling: Sequence[float] | None,
-) -> dict[str, list[float] | None]:
-    """The prediction's interval per source of uncertainty, and combined (the module docstring).
-
-    Args:
-        prediction: the predicted value; None: nothing is predicted (every interval None).
-        posterior: each posterior-draw variant's paired difference from the calibrated variant (same people).
-        assumptions: each other variant's paired difference.
-        sampling: the bootstrap interval (:func:`sampling_intervals`), or None where it could not be computed.
-
-    Returns:
-        ``{source: [lo, hi]}`` for :data:`INTERVAL_SOURCES`. ``combined`` lies ``sqrt(sum of squares)`` of the
-        sources' distances below and above the prediction; a missing sampling interval contributes nothing (and is
-        None).
-
-    >>> iv = interval_sources(10.0, {"p1": 1.0, "p2": -2.0}, {"d": 0.0}, [7.0, 14.0])
-    >>> iv["posterior"], iv["assumptions"], iv["sampling"]
-    ([8.0, 11.0], [10.0, 10.0], [7.0, 14.0])
-    >>> [round(x, 3) for x in iv["combined"]]
-    [6.394, 14.123]
-    """
-    if prediction is None or not math.isfinite(prediction):
-        return dict.fromkeys(INTERVAL_SOURCES)
-    pred = float(prediction)
-
-    def shifted(diffs: Mapping[str, float | None]) -> list[float]:
-        return _side([pred + float(d) for d in diffs.values() if d is not None and math.isfinite(d)], pred)
-
-    out: dict[str, list[float] | None] = {"posterior": shifted(posterior), "assumptions": shifted(assumptions),
-                                          "sampling": [float(sampling[0]), float(sampling[1])]
-                                          if sampling is not None else None}  # fmt: skip
-    below = [pred - iv[0] for iv in out.values() if iv is not None]
-    above = [iv[1] - pred for iv in out.values() if iv is not None]
-    out["combined"] = [pred - math.sqrt(sum(max(0.0, b) ** 2 for b in below)),
-                       pred + math.sqrt(sum(max(0.0, a) ** 2 for a in above))]  # fmt: skip
-    return out
-
-
 def _paper_values(protocol: str, reading: str = "transfer") -> dict[str, dict[str, float]]:
     """The paper's published means per mode and metric (:mod:`cosurgeon.study.paper`), for display beside the
     predictions only. ``reading``: how the calibration read the simulation study's completion times
@@ -485,22 +301,6 @@ def _variant_rows(
     return rows
 
 
-def metric_range(metric: str) -> tuple[float, float]:
-    """The values a metric can take: fractions (success, the obstacle interaction) in [0, 1], the others (times, the
-    human-input ratio) at least 0."""
-    fraction = metric.startswith("success") or metric == "obstacle_interaction"
-    return (0.0, 1.0) if fraction else (0.0, math.inf)
-
-
-def _clip(iv: list[float] | None, metric: str) -> list[float] | None:
-    """An interval cut to the metric's range (:func:`metric_range`): a combination of paired differences can reach
-    past it (a success above 1), which no study can give. Records from r4 on; r3's were registered unclipped."""
-    if iv is None:
-        return None
-    lo, hi = metric_range(metric)
-    return [min(max(iv[0], lo), hi), min(max(iv[1], lo), hi)]
-
-
 def _prediction_table(
     modes: Sequence[str],
     blocks: bool,
@@ -528,7 +328,7 @@ def _prediction_table(
             ivs = interval_sources(pred, {k: d for k, d in diffs.items() if k in posterior_names},
                                    {k: d for k, d in diffs.items() if k not in posterior_names},
                                    sampling.get(m, {}).get(metric))  # fmt: skip
-            ivs = {k: _clip(iv, metric) for k, iv in ivs.items()}
+            ivs = {k: clip(iv, metric) for k, iv in ivs.items()}
             lo, hi = ivs["combined"] or (None, None)
             pv = paper.get(m, {}).get(metric)
             inside = None if pv is None or lo is None or hi is None else bool(lo <= pv <= hi)
