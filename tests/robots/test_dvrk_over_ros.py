@@ -93,7 +93,12 @@ def test_an_arm_that_is_not_homed_gets_homed(enabled_server: Server) -> None:
         with CRTKRobot(enabled_server.arm) as r:
             assert r.status() == ("ENABLED", False, False)
             assert r._meas.msg is None  # a dVRK publishes no measured_cp before it is homed
+            with pytest.raises(
+                ros.RosTimeoutError, match=r"no measured_cp received from /\S+ within 0.3 s.*home the arm"
+            ):
+                r.wait_for_measured_cp(0.3)
             r.reset(options=START)
+            r.wait_for_measured_cp(0.3)  # homed: it publishes
             assert r.status() == ("ENABLED", True, False)
             assert r.timings["enable_home"] >= 0.6  # homing took its time
             assert r.measured_cp().stamp > 0

@@ -307,6 +307,7 @@ def register_cmd(
         if not robot.status().ready:
             click.echo(f"/{arm} is {robot.status().describe()}: enabling and homing it")
             robot.bring_up()
+        robot.wait_for_measured_cp()  # the tip is read at once: its first message must have arrived
         if script is None:
             ns = pedals or default_pedals(arm)
             confirm = Confirmation([f"{ns}/clutch", f"{ns}/coag"], keys=True)

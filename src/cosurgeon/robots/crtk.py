@@ -504,6 +504,21 @@ class CRTKRobot:
         """The latest measured tool-tip pose in the task frame, stamped with the arm's header time [s]."""
         return self._pose_of(self._meas, "measured_cp")
 
+    def wait_for_measured_cp(self, timeout: float | None = None) -> None:
+        """Wait for the arm's first ``measured_cp`` since connecting: a homed dVRK publishes it all the time, but the
+        first message can still be on its way when the connection returns (on a loaded machine).
+
+        Args:
+            timeout: at most this long [s; default ``CRTKConfig.connect_timeout``].
+
+        Raises:
+            RosTimeoutError: none arrived (the arm is not homed, or it is not publishing).
+        """
+        limit = self.config.connect_timeout if timeout is None else timeout
+        self._wait(lambda: self._meas.msg is not None, limit,
+                   f"no measured_cp received from /{self.arm} within {limit:g} s (a dVRK publishes it once homed): "
+                   "home the arm")  # fmt: skip
+
     def measured_cp_rotation(self) -> NDArray[np.float64]:
         """The latest measured tool rotation (3, 3) in the task frame (the whole rotation, not only its yaw)."""
         _, rot, _ = self._task_pose(self._meas, "measured_cp")
