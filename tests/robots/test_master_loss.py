@@ -89,3 +89,27 @@ def test_connecting_an_arm_after_the_master_died_raises_instead_of_hanging(tmp_p
         assert result["elapsed"] < 5.0  # well inside connect_timeout: the dead master is noticed, not waited out
     finally:
         core.stop()
+
+
+def test_a_master_that_stops_answering_while_connecting_is_not_a_real_arm() -> None:
+    """Connecting to an arm asks the master which node publishes it (the virtual dVRK's mark). A master that stops
+    answering at that moment (a crash between two trials) used to read as "no mark: a real arm", and the study
+    ended asking for a peg-board registration; it is the master's one line now."""
+    from types import SimpleNamespace
+
+    from cosurgeon.robots import ros
+    from cosurgeon.robots.crtk import CRTKRobot
+
+    dead = SimpleNamespace(topic_publishers=lambda uri, timeout: {}, master_online=lambda uri, timeout: False,
+                           RosTimeoutError=ros.RosTimeoutError)  # fmt: skip
+    robot = object.__new__(CRTKRobot)
+    robot._ros, robot._master_uri, robot.arm = dead, "http://127.0.0.1:1", "PSM1"  # type: ignore[attr-defined]
+    with pytest.raises(
+        ros.RosTimeoutError, match=r"ROS master at http://127\.0\.0\.1:1 stopped answering.*restart roscore"
+    ):
+        robot._find_mark(0.1)
+    alive = SimpleNamespace(topic_publishers=lambda uri, timeout: {}, master_online=lambda uri, timeout: True,
+                            RosTimeoutError=ros.RosTimeoutError)  # fmt: skip
+    robot._ros = alive  # type: ignore[attr-defined]
+    robot.topics = {"virtual": "/PSM1/cosurgeon/virtual", "operating_state": "/PSM1/operating_state"}  # type: ignore[misc]
+    assert robot._find_mark(0.1) is None  # a master that answers and lists no mark: a real arm, as before

@@ -387,6 +387,13 @@ class CRTKRobot:
         """The virtual dVRK's mark, if the node that publishes this arm's ``operating_state`` also publishes
         ``/<arm>/cosurgeon/virtual``; None (a real arm) otherwise."""
         pubs = self._ros.topic_publishers(self._master_uri, 0.5)
+        if not pubs:  # a live master lists the operating_state just received: ask once more, with time to answer
+            pubs = self._ros.topic_publishers(self._master_uri, 2.0)
+        if not pubs and not self._ros.master_online(self._master_uri, 2.0):
+            raise self._ros.RosTimeoutError(
+                f"the ROS master at {self._master_uri} stopped answering while connecting to /{self.arm}: restart "
+                "roscore and the dVRK console (or serve-sim), then run the same command again"
+            )
         marked = set(pubs.get(self.topics["virtual"], ())) & set(pubs.get(self.topics["operating_state"], ()))
         if not marked:
             return None
