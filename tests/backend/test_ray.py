@@ -102,16 +102,20 @@ def test_cli_bench_backend_side_by_side() -> None:
 
 
 def _children(pid: int) -> dict[int, str]:
-    """Every process below ``pid``: pid -> command line."""
+    """Every process below ``pid``: pid -> command line. A process's children are listed per thread that forked
+    them (``/proc/P/task/T/children``), and the raylet starts its workers from other threads than its main one, so
+    every thread is read."""
     out: dict[int, str] = {}
     todo = [pid]
     while todo:
         p = todo.pop()
-        try:
-            kids = Path(f"/proc/{p}/task/{p}/children").read_text().split()
-        except OSError:
-            continue
-        for k in map(int, kids):
+        kids: list[str] = []
+        for task in Path(f"/proc/{p}/task").glob("*"):
+            try:
+                kids += (task / "children").read_text().split()
+            except OSError:
+                continue
+        for k in map(int, dict.fromkeys(kids)):
             try:
                 out[k] = Path(f"/proc/{k}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
             except OSError:
@@ -138,7 +142,10 @@ def test_a_dead_raylet_leaves_nothing_of_ray_on_stdout_under_json(tmp_path: Path
             if raylet is not None and not workers:
                 raylet = None  # not working yet
             time.sleep(0.5)
-        assert raylet is not None, "no raylet with workers appeared"
+        if raylet is None:
+            proc.kill()
+            _, err = proc.communicate(timeout=30)
+            pytest.fail(f"no raylet with workers appeared (exit {proc.returncode}); stderr: {err[-1500:]}")
         os.kill(raylet, signal.SIGKILL)
         out, err = proc.communicate(timeout=180)
     finally:
