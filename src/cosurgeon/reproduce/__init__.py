@@ -305,12 +305,19 @@ def _register(
     A record from an earlier run of the same command is kept (a record is frozen); scored against a model that has
     changed since, it is scored post hoc and says so. Returns the scored record (its ``record`` path added)."""
     from cosurgeon.provenance import write_json
-    from cosurgeon.study.registration import StaleRecordError, build_record, load_record, score, write_record
-    from cosurgeon.study.registration import _num as score_num
+    from cosurgeon.study.fingerprint import model_fingerprint
+    from cosurgeon.study.registration import (
+        StaleRecordError,
+        build_record,
+        format_value,
+        load_record,
+        score,
+        write_record,
+    )
 
     path = where / f"{protocol}.json"
     if not path.exists():
-        if fingerprint["components"] != _fingerprint(protocol)["components"]:
+        if fingerprint["components"] != model_fingerprint(protocol)["components"]:
             raise CosurgeonError("the installed model changed while the predictions ran; run reproduce again")
         command = f"cosurgeon reproduce (predictions step, {cfg.predict_participants} participants per variant)"
         write_record(path, build_record(res, fingerprint, command))
@@ -328,14 +335,8 @@ def _register(
     for q in scored["quantities"]:
         if q["outcome"] == "miss":
             say(f"{protocol}: miss: {q['mode'].upper()} {q['metric']} predicted {q['prediction']:.3g} "
-                f"[{q['interval'][0]:.3g}, {q['interval'][1]:.3g}], paper {score_num(q['target'])}")  # fmt: skip
+                f"[{q['interval'][0]:.3g}, {q['interval'][1]:.3g}], paper {format_value(q['target'])}")  # fmt: skip
     return scored
-
-
-def _fingerprint(protocol: str) -> dict[str, Any]:
-    from cosurgeon.study.fingerprint import model_fingerprint
-
-    return model_fingerprint(protocol)
 
 
 def _study_backend(cfg: ReproduceConfig) -> Any:

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from cosurgeon.study.paper import PAPER
+from cosurgeon.study.registration import format_value
 
 __all__ = ["index_html"]
 
@@ -104,12 +105,6 @@ def _study_html(
     )
 
 
-def _num(x: Any) -> str:
-    from cosurgeon.study.registration import _num as num
-
-    return num(x)
-
-
 def _iv(x: Any) -> str:
     return "&ndash;" if not x or x[0] is None else f"[{x[0]:.3g}, {x[1]:.3g}]"
 
@@ -126,7 +121,7 @@ def _predictions_html(study: str, res: dict[str, Any]) -> str:
     for q in scored.get("quantities", []):
         c = cells.get((q["mode"], q["metric"]), {})
         ivs = c.get("intervals") or {}
-        paper = "&ndash;" if q["target"] is None else _num(q["target"])
+        paper = "&ndash;" if q["target"] is None else format_value(q["target"])
         flag = " class='warn'" if q["outcome"] == "miss" else ""
         prow.append(f"<tr{flag}><td>{q['mode'].upper()}</td><td>{esc(q['metric'])}</td><td>{esc(q['role'])}</td>"
                     f"<td>{q['prediction']:.3g}</td><td>{_iv(q['interval'])}</td><td>{_iv(ivs.get('posterior'))}</td>"

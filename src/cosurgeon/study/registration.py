@@ -43,6 +43,7 @@ __all__ = [
     "StaleRecordError",
     "build_record",
     "declared_comparisons",
+    "format_value",
     "load_record",
     "preregister",
     "score",
@@ -458,9 +459,10 @@ def score(
             "summary": summary}  # fmt: skip
 
 
-def _num(x: Any) -> str:
+def format_value(x: Any) -> str:
+    """A value (or a ``[lo, hi]`` range) as text, three significant digits; ``n/a`` for None."""
     if isinstance(x, list | tuple):
-        return f"[{_num(x[0])}, {_num(x[1])}]"
+        return f"[{format_value(x[0])}, {format_value(x[1])}]"
     return "n/a" if x is None else f"{float(x):.3g}"
 
 
@@ -476,8 +478,8 @@ def score_lines(scored: Mapping[str, Any]) -> list[str]:
         src = q.get("by_source") or {}
         parts = ", ".join(f"{k} {v}" for k, v in src.items() if k != "combined" and v in ("hit", "miss"))
         out.append(f"{tag}{q['outcome']:10s} {q['mode'].upper():6s} {q['metric']:18s} {what} "
-                   f"{_num(q['prediction'])} [{_num(lo)}, {_num(hi)}], "
-                   f"{'paper' if scored['against'] == 'paper' else 'study'} {_num(q['target'])}"
+                   f"{format_value(q['prediction'])} [{format_value(lo)}, {format_value(hi)}], "
+                   f"{'paper' if scored['against'] == 'paper' else 'study'} {format_value(q['target'])}"
                    + (f" (by source: {parts})" if parts else ""))  # fmt: skip
     for c in scored["comparisons"]:
         a, b = (m.upper() for m in c["modes"])
