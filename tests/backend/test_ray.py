@@ -102,25 +102,31 @@ def test_cli_bench_backend_side_by_side() -> None:
 
 
 def _children(pid: int) -> dict[int, str]:
-    """Every process below ``pid``: pid -> command line. A process's children are listed per thread that forked
-    them (``/proc/P/task/T/children``), and the raylet starts its workers from other threads than its main one, so
-    every thread is read."""
-    out: dict[int, str] = {}
+    """Every process below ``pid``: pid -> command line, found from each process's parent in ``/proc/N/stat``.
+    (The per-thread ``children`` lists miss processes whose forking thread has gone; the parent field does not.)"""
+    parent: dict[int, int] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            text = stat.read_text()
+        except OSError:
+            continue
+        # The command name is in parentheses and may hold spaces: the fields after its closing one are fixed.
+        fields = text[text.rindex(")") + 2 :].split()
+        parent[int(stat.parent.name)] = int(fields[1])
+    below: set[int] = set()
     todo = [pid]
     while todo:
         p = todo.pop()
-        kids: list[str] = []
-        for task in Path(f"/proc/{p}/task").glob("*"):
-            try:
-                kids += (task / "children").read_text().split()
-            except OSError:
-                continue
-        for k in map(int, dict.fromkeys(kids)):
-            try:
-                out[k] = Path(f"/proc/{k}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-            except OSError:
-                continue
-            todo.append(k)
+        for child, ppid in parent.items():
+            if ppid == p and child not in below:
+                below.add(child)
+                todo.append(child)
+    out: dict[int, str] = {}
+    for k in below:
+        try:
+            out[k] = Path(f"/proc/{k}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
     return out
 
 
@@ -133,8 +139,9 @@ def test_a_dead_raylet_leaves_nothing_of_ray_on_stdout_under_json(tmp_path: Path
     cmd += ["--n-starts", "20000", "--backend", "ray", "--workers", "2", "--out", str(tmp_path), "--json"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 240
         raylet = None
+        kids: dict[int, str] = {}
         while raylet is None and time.monotonic() < deadline and proc.poll() is None:
             kids = _children(proc.pid)
             workers = [p for p, c in kids.items() if "default_worker" in c or c.startswith("ray::")]
@@ -145,7 +152,10 @@ def test_a_dead_raylet_leaves_nothing_of_ray_on_stdout_under_json(tmp_path: Path
         if raylet is None:
             proc.kill()
             _, err = proc.communicate(timeout=30)
-            pytest.fail(f"no raylet with workers appeared (exit {proc.returncode}); stderr: {err[-1500:]}")
+            seen = "; ".join(c[:80] for c in kids.values())
+            pytest.fail(
+                f"no raylet with workers appeared (exit {proc.returncode}); seen: {seen}; stderr: {err[-1500:]}"
+            )
         os.kill(raylet, signal.SIGKILL)
         out, err = proc.communicate(timeout=180)
     finally:
