@@ -167,6 +167,27 @@ def test_jaw_rules() -> None:
     assert [j for j, _ in run("human", script)] == [False, False, True, False]
 
 
+def test_the_jaw_is_the_operators_in_the_seg_modes_agent_segments() -> None:
+    """SEG-S and SEG-A give picking up and placing down to the operator (Sec. III-A): while the agent drives (SEG-A's
+    approach, FAR) or blends (SEG-S's), an agent that opens the jaws opens nothing; ``seg_jaw="law"`` (model r3)
+    lets it. SUP keeps its jaw rule."""
+    carried = obs(tip=(0.0, 0.0, 0.05), grasped=True)  # holding the block, 50 mm from the goal peg: the agent's segment
+    open_agent = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
+
+    def executed(mode: str, seg_jaw: str) -> tuple[str, bool, str]:
+        c = SharedController(mode, SharedControlConfig(tremor_filter="none", seg_jaw=seg_jaw))
+        _, rec = c.step(HumanCommand(jaw_closed=True), open_agent, carried, D=0.0)
+        return rec.law, rec.jaw_closed, rec.jaw_by
+
+    assert executed("seg-a", "operator") == ("agent", True, "human")
+    assert executed("seg-s", "operator") == ("blend", True, "human")
+    assert executed("seg-a", "law") == ("agent", False, "agent")
+    assert executed("seg-s", "law")[1:] == (False, "agent")  # last-change starts with the agent's jaw
+    assert executed("sup", "operator")[1:] == executed("sup", "law")[1:]
+    with pytest.raises(ConfigError, match="unknown SEG jaw rule"):
+        SharedControlConfig(seg_jaw="agent")
+
+
 def test_yaw_blends_or_follows_the_leader() -> None:
     a = np.array([0.0, 0.0, 0.0, 1.0, 1.0])  # agent: full yaw rate
     h = HumanCommand(dyaw=0.01)

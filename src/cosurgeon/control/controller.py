@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from cosurgeon.control.arbitration import Arbiter, make_arbiter
 from cosurgeon.control.deviation import DeviationConfig
-from cosurgeon.control.modes import JAW_RULES, YAW_RULES, Mode, as_mode, check_choice, mode_law
+from cosurgeon.control.modes import JAW_RULES, SEG_JAW_RULES, YAW_RULES, Mode, as_mode, check_choice, mode_law
 from cosurgeon.control.tremor import TREMOR_FILTERS, TremorFilter, make_tremor_filter
 from cosurgeon.errors import ConfigError
 from cosurgeon.operators.base import HumanCommand
@@ -83,6 +83,11 @@ class SharedControlConfig:
     """Tremor filter kind (see :func:`cosurgeon.control.tremor.make_tremor_filter`), or ``"none"``."""
     jaw_rule: str = "last-change"
     """Who commands the jaw in the blended law: ``last-change``, ``leader`` or ``human`` (:mod:`~.modes`)."""
+    seg_jaw: str = "operator"
+    """Who commands the jaw in the SEG modes (SEG-S and SEG-A): ``operator``, in every segment, so that the agent
+    only moves the tool (the paper, Sec. III-A: in segmented control the human "performs the necessary physical
+    interactions. This corresponds to picking up and placing down the block"; model r4 on), or ``law``: whoever the
+    law gives the tool, the agent in SEG-A's approach and ``jaw_rule`` in SEG-S's (model r3 and before)."""
     yaw_rule: str = "blend"
     """Who commands the tool yaw in the blended law: ``blend`` or ``leader`` (:mod:`~.modes`)."""
     clutch_pauses: bool = True
@@ -108,6 +113,7 @@ class SharedControlConfig:
         check_choice("arbiter", self.arbiter, ARBITER_NAMES)
         check_choice("jaw rule", self.jaw_rule, JAW_RULES)
         check_choice("yaw rule", self.yaw_rule, YAW_RULES)
+        check_choice("SEG jaw rule", self.seg_jaw, SEG_JAW_RULES)
         if self.tremor_filter != "none":
             check_choice("tremor filter", self.tremor_filter, tuple(TREMOR_FILTERS))
         self.make_arbiter()  # validates the arbiter's own parameters
@@ -371,6 +377,8 @@ class SharedController:
         changed_h = self._last_human_jaw is not None and jaw_h != self._last_human_jaw
         changed_a = self._last_agent_jaw is not None and jaw_a != self._last_agent_jaw
         self._last_human_jaw, self._last_agent_jaw = jaw_h, jaw_a
+        if self.config.seg_jaw == "operator" and self.mode in ("seg-s", "seg-a"):
+            return jaw_h, "human"  # segmented control: picking up and placing down are the operator's
         if law != "blend":
             return (jaw_h, "human") if law == "human" else (jaw_a, "agent")
         if rule == "human":

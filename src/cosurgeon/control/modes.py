@@ -25,7 +25,10 @@ which is open or closed and cannot be blended. The wrist and jaw rules are there
   either can grasp or release at any time; ``"leader"``: the jaw follows whoever has the larger weight;
   ``"human"``: the operator's alone.
 
-Where the law is the operator alone or the agent alone, both follow that one.
+Where the law is the operator alone or the agent alone, both follow that one, except the jaw in the SEG modes:
+there it is the operator's in every segment (``SharedControlConfig.seg_jaw = "operator"``), since the paper gives
+segmented control's physical interactions, "picking up and placing down the block", to the human (Sec. III-A), and the
+agent's segments are movements ("the approach and repositioning of the block").
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from typing import Literal, TypeGuard, get_args
 
 from cosurgeon.errors import ConfigError
 
-__all__ = ["JAW_RULES", "MODES", "YAW_RULES", "Law", "Mode", "as_mode", "check_choice", "is_mode", "mode_law"]
+__all__ = ["JAW_RULES", "MODES", "SEG_JAW_RULES", "YAW_RULES", "Law", "Mode", "as_mode", "check_choice", "is_mode", "mode_law"]
 
 #: A control mode of Table I: the one definition; :data:`MODES` lists it.
 Mode = Literal["sup", "seg-s", "seg-a", "fc"]
@@ -43,6 +46,8 @@ Law = Literal["blend", "human", "agent"]
 MODES: tuple[Mode, ...] = get_args(Mode)
 JAW_RULES: tuple[str, ...] = ("last-change", "leader", "human")
 YAW_RULES: tuple[str, ...] = ("blend", "leader")
+#: Who commands the jaw in SEG-S and SEG-A (:attr:`~cosurgeon.control.controller.SharedControlConfig.seg_jaw`).
+SEG_JAW_RULES: tuple[str, ...] = ("operator", "law")
 
 
 def check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:

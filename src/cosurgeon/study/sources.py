@@ -397,6 +397,12 @@ CONTROLLER: dict[str, _Note] = {
         "Table I blends the tool's motion, but a jaw is open or closed: whoever asked for a change "
         "last commands it, so either can grasp or release (docs/shared-control.md).",
     ),
+    "seg_jaw": _s(
+        "text",
+        "The paper (III-A): in segmented control the human 'performs the necessary physical interactions. "
+        "This corresponds to picking up and placing down the block'; the agent's segments are 'the approach "
+        "and repositioning of the block'. So the jaw is the operator's in SEG-S and SEG-A (model r4).",
+    ),
     "yaw_rule": _a(
         "text",
         "Table I says 'operator + agent' for the tool; the yaw is blended by eq. (1) like the "
