@@ -5,9 +5,14 @@ SEG-A trials of the calibrated people (the shipped calibration's posterior media
 300 s limit) are run again twice on the same people and trial seeds (``StudyRunConfig(modes=("seg-a",))`` keeps
 every trial's seed):
 
-- ``agent``: the studies' agent as it is (the baseline; it must give the stored study's SEG-A trials);
+- ``agent``: the studies' agent as it is (the baseline; under r3 it gave the stored study's SEG-A trials);
 - ``jaw-held``: the same agent, but while the observation says the block is held (``grasped``) its jaw command is
   replaced by "closed" (:class:`JawHeldWhileGrasped`); everything else of its command is its own.
+- ``operator-jaw``: the agent as it is under model r4's controller, where the jaw is the operator's in SEG-A
+  (``SharedControlConfig.seg_jaw="operator"``, the fix that followed this diagnosis; registered/REVISIONS.md r4).
+
+The first two arms run r3's rule for the jaw (``seg_jaw="law"``: the agent commands it while it drives), under which
+the diagnosis was made; the calibration, people and agent are the installed ones.
 
 Per arm: SEG-A successes and timeouts per condition (co, cw, fo, fw), and the trials in which the block is released
 within 0.1 s of the agent taking the authority (the pattern of the event logs).
@@ -18,6 +23,7 @@ within 0.1 s of the agent taking the authority (the pattern of the event logs).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 import sqlite3
@@ -117,12 +123,17 @@ def main(argv: list[str] | None = None) -> int:
     from cosurgeon.study.runner import StudyRunConfig, run_study
 
     proto = get_protocol("dvrk")
-    cfg = SharedControlConfig(time_limit=proto.time_limit)
+    law = SharedControlConfig(time_limit=proto.time_limit, seg_jaw="law")
     factory = load_calibration("dvrk").factory()
     args.out.mkdir(parents=True, exist_ok=True)
     result: dict[str, Any] = {"config": {k: str(v) for k, v in vars(args).items()}, "versions": package_versions(),
                               "model": model_fingerprint("dvrk")["digest"], "arms": {}}  # fmt: skip
-    for arm, held in (("agent", False), ("jaw-held", True)):
+    arms = (
+        ("agent", False, law),
+        ("jaw-held", True, law),
+        ("operator-jaw", False, dataclasses.replace(law, seg_jaw="operator")),
+    )
+    for arm, held, cfg in arms:
         t = time.perf_counter()
         db = args.out / f"seg-a-{arm}.db"
         study = StudyRunConfig(proto, args.participants, args.seed, functools.partial(make_agent, args.agent, held),

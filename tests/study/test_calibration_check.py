@@ -70,11 +70,12 @@ _CACHES = {"simulation-block.json": "simulation.json.sims.jsonl"}
 @pytest.mark.e2e
 @pytest.mark.parametrize("name", sorted(p.name for p in _SHIPPED.glob("*.json")))
 def test_every_shipped_calibration_is_current(name: str) -> None:
-    """One stored draw of each shipped calibration, re-simulated with the installed model, gives the statistics it
-    was fitted on (within the check's 1 % tolerance): a model change that moves FC fails here until the calibration
-    is made again (`cosurgeon calibrate`, docs/study.md) and the predictions are registered again."""
+    """Two stored draws of each shipped calibration (the check's default: with one, a stale
+    ``simulation-block-total.json`` passed, its first draw unmoved), re-simulated with the installed model, give the
+    statistics they were fitted on (within the check's 1 % tolerance): a model change that moves FC fails here until
+    the calibration is made again (`cosurgeon calibrate`, docs/study.md) and the predictions are registered again."""
     path = _SHIPPED / name
     cache = _SHIPPED / _CACHES[name] if name in _CACHES else None
-    res = check_calibration(path, draws=1, cache=cache)
+    res = check_calibration(path, draws=2, cache=cache)
     assert res["source"] == "cache", f"{name}: no stored simulations to re-run"
     assert not res["stale"], f"{name} is stale: drift {res['drift']} (re-calibrate it; docs/study.md)"
