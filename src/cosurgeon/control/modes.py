@@ -37,7 +37,18 @@ from typing import Literal, TypeGuard, get_args
 
 from cosurgeon.errors import ConfigError
 
-__all__ = ["JAW_RULES", "MODES", "SEG_JAW_RULES", "YAW_RULES", "Law", "Mode", "as_mode", "check_choice", "is_mode", "mode_law"]
+__all__ = [
+    "JAW_RULES",
+    "MODES",
+    "SEG_JAW_RULES",
+    "YAW_RULES",
+    "Law",
+    "Mode",
+    "as_mode",
+    "check_choice",
+    "is_mode",
+    "mode_law",
+]
 
 #: A control mode of Table I: the one definition; :data:`MODES` lists it.
 Mode = Literal["sup", "seg-s", "seg-a", "fc"]
