@@ -8,8 +8,9 @@ every trial's seed):
 - ``agent``: the studies' agent as it is (the baseline; under r3 it gave the stored study's SEG-A trials);
 - ``jaw-held``: the same agent, but while the observation says the block is held (``grasped``) its jaw command is
   replaced by "closed" (:class:`JawHeldWhileGrasped`); everything else of its command is its own.
-- ``operator-jaw``: the agent as it is under model r4's controller, where the jaw is the operator's in SEG-A
-  (``SharedControlConfig.seg_jaw="operator"``, the fix that followed this diagnosis; registered/REVISIONS.md r4).
+- ``operator-jaw``: the agent as it is under models r4-r5's controller, where the jaw is the operator's in every SEG-A
+  segment (``SharedControlConfig.seg_jaw="operator"``, the fix that followed this diagnosis; registered/REVISIONS.md);
+- ``hold``: model r6's controller (``seg_jaw="hold"``): the operator's jaw near the target, held during a movement.
 
 The first two arms run r3's rule for the jaw (``seg_jaw="law"``: the agent commands it while it drives), under which
 the diagnosis was made; the calibration, people and agent are the installed ones.
@@ -132,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         ("agent", False, law),
         ("jaw-held", True, law),
         ("operator-jaw", False, dataclasses.replace(law, seg_jaw="operator")),
+        ("hold", False, dataclasses.replace(law, seg_jaw="hold")),
     )
     for arm, held, cfg in arms:
         t = time.perf_counter()

@@ -167,23 +167,42 @@ def test_jaw_rules() -> None:
     assert [j for j, _ in run("human", script)] == [False, False, True, False]
 
 
-def test_the_jaw_is_the_operators_in_the_seg_modes_agent_segments() -> None:
-    """SEG-S and SEG-A give picking up and placing down to the operator (Sec. III-A): while the agent drives (SEG-A's
-    approach, FAR) or blends (SEG-S's), an agent that opens the jaws opens nothing; ``seg_jaw="law"`` (model r3)
-    lets it. SUP keeps its jaw rule."""
-    carried = obs(tip=(0.0, 0.0, 0.05), grasped=True)  # holding the block, 50 mm from the goal peg: the agent's segment
-    open_agent = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
+def test_in_the_seg_modes_the_jaw_is_the_operators_near_the_target_and_held_during_a_movement() -> None:
+    """SEG-S and SEG-A give picking up and placing down to the operator near the target (Sec. III-A). ``hold``: while
+    the agent drives (SEG-A's carrying segment) or blends (SEG-S's), neither an agent nor a hands-off operator that
+    opens the gripper opens the jaws; near the target the operator's jaw is executed. ``operator`` (r4-r5) executes
+    the operator's throughout, ``law`` (r3) the agent's where it drives. SUP keeps its jaw rule."""
+    carried = obs(tip=(0.0, 0.0, 0.05), grasped=True)  # holding the block, 50 mm from the goal peg: a movement
+    at_goal = obs(tip=(-0.045, 0.0, 0.05), grasped=True)  # 5 mm from the goal peg: the operator's
+    closed_agent, open_agent = np.array([0.0, 0.0, 0.0, 0.0, -1.0]), np.array([0.0, 0.0, 0.0, 0.0, 1.0])
+    grasp = HumanCommand(jaw_closed=True)
+    hands_off_open = HumanCommand(jaw_closed=False)
 
-    def executed(mode: str, seg_jaw: str) -> tuple[str, bool, str]:
+    def run(mode: str, seg_jaw: str) -> list[tuple[str, bool, str]]:
         c = SharedController(mode, SharedControlConfig(tremor_filter="none", seg_jaw=seg_jaw))
-        _, rec = c.step(HumanCommand(jaw_closed=True), open_agent, carried, D=0.0)
-        return rec.law, rec.jaw_closed, rec.jaw_by
+        out = []
+        # The operator closes on the block near the tab; the agent takes the movement and asks to open, and so does
+        # the operator's gripper; near the goal the operator opens.
+        for human, agent, view in [
+            (grasp, closed_agent, NEAR),
+            (hands_off_open, open_agent, carried),
+            (hands_off_open, open_agent, carried),
+            (hands_off_open, closed_agent, at_goal),
+        ]:
+            _, rec = c.step(human, agent, view, D=0.0)
+            out.append((rec.law, rec.jaw_closed, rec.jaw_by))
+        return out
 
-    assert executed("seg-a", "operator") == ("agent", True, "human")
-    assert executed("seg-s", "operator") == ("blend", True, "human")
-    assert executed("seg-a", "law") == ("agent", False, "agent")
-    assert executed("seg-s", "law")[1:] == (False, "agent")  # last-change starts with the agent's jaw
-    assert executed("sup", "operator")[1:] == executed("sup", "law")[1:]
+    assert run("seg-a", "hold") == [
+        ("human", True, "human"),
+        ("agent", True, "human"),
+        ("agent", True, "human"),
+        ("human", False, "human"),
+    ]
+    assert [j for _, j, _ in run("seg-s", "hold")] == [True, True, True, False]
+    assert [j for _, j, _ in run("seg-a", "operator")] == [True, False, False, False]
+    assert run("seg-a", "law")[1] == ("agent", False, "agent")
+    assert run("sup", "hold") == run("sup", "law")
     with pytest.raises(ConfigError, match="unknown SEG jaw rule"):
         SharedControlConfig(seg_jaw="agent")
 

@@ -83,11 +83,16 @@ class SharedControlConfig:
     """Tremor filter kind (see :func:`cosurgeon.control.tremor.make_tremor_filter`), or ``"none"``."""
     jaw_rule: str = "last-change"
     """Who commands the jaw in the blended law: ``last-change``, ``leader`` or ``human`` (:mod:`~.modes`)."""
-    seg_jaw: str = "operator"
-    """Who commands the jaw in the SEG modes (SEG-S and SEG-A): ``operator``, in every segment, so that the agent
-    only moves the tool (the paper, Sec. III-A: in segmented control the human "performs the necessary physical
-    interactions. This corresponds to picking up and placing down the block"; model r4 on), or ``law``: whoever the
-    law gives the tool, the agent in SEG-A's approach and ``jaw_rule`` in SEG-S's (model r3 and before)."""
+    seg_jaw: str = "hold"
+    """Who commands the jaw in the SEG modes (SEG-S and SEG-A). The paper (Sec. III-A): "During movements towards
+    targets, the agent performs the task under supervision (SEG-S) or autonomously (SEG-A). This corresponds to the
+    approach and repositioning of the block. When in close range to the target, the authority is switched to the
+    human that performs the necessary physical interactions. This corresponds to picking up and placing down the
+    block." ``hold`` (model r6 on): the operator's where the operator alone drives (near the target, or after the
+    pedal), and held as it was while the agent drives or blends, so that nobody grasps or releases during a movement;
+    ``operator``: the operator's in every segment (models r4-r5: a hands-off operator's gripper then released a
+    block at the hand-over, docs/study.md); ``law``: whoever the law gives the tool, the agent in SEG-A's approach and
+    ``jaw_rule`` in SEG-S's (model r3 and before)."""
     yaw_rule: str = "blend"
     """Who commands the tool yaw in the blended law: ``blend`` or ``leader`` (:mod:`~.modes`)."""
     clutch_pauses: bool = True
@@ -377,8 +382,11 @@ class SharedController:
         changed_h = self._last_human_jaw is not None and jaw_h != self._last_human_jaw
         changed_a = self._last_agent_jaw is not None and jaw_a != self._last_agent_jaw
         self._last_human_jaw, self._last_agent_jaw = jaw_h, jaw_a
-        if self.config.seg_jaw == "operator" and self.mode in ("seg-s", "seg-a"):
-            return jaw_h, "human"  # segmented control: picking up and placing down are the operator's
+        if self.config.seg_jaw != "law" and self.mode in ("seg-s", "seg-a"):
+            # Segmented control: picking up and placing down are the operator's, near the target.
+            if law == "human" or self.config.seg_jaw == "operator":
+                return jaw_h, "human"
+            return self._jaw, "human"  # "hold": a movement segment keeps the jaw as the operator left it
         if law != "blend":
             return (jaw_h, "human") if law == "human" else (jaw_a, "agent")
         if rule == "human":

@@ -25,10 +25,11 @@ which is open or closed and cannot be blended. The wrist and jaw rules are there
   either can grasp or release at any time; ``"leader"``: the jaw follows whoever has the larger weight;
   ``"human"``: the operator's alone.
 
-Where the law is the operator alone or the agent alone, both follow that one, except the jaw in the SEG modes:
-there it is the operator's in every segment (``SharedControlConfig.seg_jaw = "operator"``), since the paper gives
-segmented control's physical interactions, "picking up and placing down the block", to the human (Sec. III-A), and the
-agent's segments are movements ("the approach and repositioning of the block").
+Where the law is the operator alone or the agent alone, both follow that one, except the jaw in the SEG modes
+(``SharedControlConfig.seg_jaw = "hold"``): the paper gives segmented control's physical interactions, "picking up
+and placing down the block", to the human near the target, and the agent's segments are movements ("the approach and
+repositioning of the block", Sec. III-A); so the jaw is the operator's where the operator alone drives and is held as
+it was during a movement segment.
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ MODES: tuple[Mode, ...] = get_args(Mode)
 JAW_RULES: tuple[str, ...] = ("last-change", "leader", "human")
 YAW_RULES: tuple[str, ...] = ("blend", "leader")
 #: Who commands the jaw in SEG-S and SEG-A (:attr:`~cosurgeon.control.controller.SharedControlConfig.seg_jaw`).
-SEG_JAW_RULES: tuple[str, ...] = ("operator", "law")
+SEG_JAW_RULES: tuple[str, ...] = ("hold", "operator", "law")
 
 
 def check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:

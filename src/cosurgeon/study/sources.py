@@ -399,9 +399,10 @@ CONTROLLER: dict[str, _Note] = {
     ),
     "seg_jaw": _s(
         "text",
-        "The paper (III-A): in segmented control the human 'performs the necessary physical interactions. "
-        "This corresponds to picking up and placing down the block'; the agent's segments are 'the approach "
-        "and repositioning of the block'. So the jaw is the operator's in SEG-S and SEG-A (model r4).",
+        "The paper (III-A): in segmented control 'during movements towards targets' the agent does 'the approach "
+        "and repositioning of the block'; 'when in close range to the target' the human 'performs the necessary "
+        "physical interactions. This corresponds to picking up and placing down the block'. So the jaw is the "
+        "operator's near the target and held during a movement (model r6; r4-r5 gave it to the operator throughout).",
     ),
     "yaw_rule": _a(
         "text",
