@@ -1,6 +1,6 @@
 """scripts/seg-a-handover.py (docs/study.md, "SEG-A's hand-over release, by experiment"): the jaw-held wrapper
-changes only the jaw command and only while the block is held; bad input is one line; a one-person run gives the
-stored study's SEG-A trials in its baseline arm."""
+changes only the jaw command and only while the block is held; bad input is one line; a one-person run runs
+every arm, and the two that keep the jaws closed while the agent carries release nothing at the hand-over."""
 
 from __future__ import annotations
 
@@ -50,12 +50,13 @@ def test_bad_input_is_one_line() -> None:
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--participants" in r.stderr
 
 
-def test_one_person_runs_both_arms(tmp_path: Path) -> None:
+def test_one_person_runs_every_arm(tmp_path: Path) -> None:
     r = subprocess.run([sys.executable, str(SCRIPT), "--participants", "1", "--workers", "1", "--out", str(tmp_path)],
                        capture_output=True, text=True, timeout=600)  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads((tmp_path / "seg-a-handover.json").read_text())
-    for arm in ("agent", "jaw-held"):
+    for arm in ("agent", "jaw-held", "operator-jaw", "hold"):
         cells = res["arms"][arm]["seg_a"]
         assert sum(c["trials"] for c in cells.values()) == 4  # one SEG-A trial per condition
-    assert sum(c["release_at_handover"] for c in res["arms"]["jaw-held"]["seg_a"].values()) == 0
+    for arm in ("jaw-held", "hold"):  # neither lets the jaws open while the agent carries
+        assert sum(c["release_at_handover"] for c in res["arms"][arm]["seg_a"].values()) == 0
