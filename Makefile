@@ -34,7 +34,7 @@ install: $(STAMP)
 
 ## The main job: the paper end to end with the shipped agents (demonstrations, generalisation test, both simulated
 ## studies with calibrated people, their predictions, report in out/reproduce/report/index.html), with the package
-## versions of constraints.txt. cosurgeon reproduce took 14.5 minutes on 2 cores (plus the install); rerun to resume.
+## versions of constraints.txt. cosurgeon reproduce took 14.4 minutes on 2 cores (plus the install); rerun to resume.
 reproduce: $(LOCKED)
 	$(BIN)/cosurgeon reproduce --out out/reproduce
 
