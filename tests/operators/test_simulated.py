@@ -480,7 +480,9 @@ def test_seg_a_surgeon_plans_from_where_the_agent_left_the_tool() -> None:
 def test_after_two_missed_grasps_the_surgeon_backs_off_and_grasps_again() -> None:
     """The traced trial (docs/study.md: calibrated participant 0, trial 9 of the dVRK predictions, SEG-A, close peg):
     the agent left the tool low beside the tab, and the surgeon closed the jaws on the same spot every 4 s until the
-    trial timed out at 300 s. Backing off to above the tab after two misses, it places the block."""
+    trial timed out at 300 s. Backing off to above the tab after two misses, it places the block. The trial was traced
+    under r3's jaw rule in SEG (``seg_jaw="law"``: the agent's jaw while it drives), whose releases gave the misses;
+    the test keeps that rule, since under r6's ``hold`` the same trial does not miss."""
     from cosurgeon.agents.registry import shared_control_agent
     from cosurgeon.control.controller import SharedControlConfig
     from cosurgeon.study.calibration import load_calibration
@@ -489,7 +491,7 @@ def test_after_two_missed_grasps_the_surgeon_backs_off_and_grasps_again() -> Non
 
     source = SurgeonSource(load_calibration(_TRACED_CALIBRATION).factory())
     person = source.participants(0, 4)[0]
-    cfg = SharedControlConfig(time_limit=300.0)
+    cfg = SharedControlConfig(time_limit=300.0, seg_jaw="law")
     agent = shared_control_agent(_TRACED_PAIR, cfg)
     r = run_trial(source.operator(person), agent, "seg-a", "close", "none", seed=trial_seed(0, 0, 9), config=cfg)
     assert r.status != "timeout" and r.placed

@@ -51,6 +51,16 @@ def _die_with_parent() -> None:
         _PRCTL(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
 
 
+def _start_as_the_arm() -> None:
+    """In a virtual dVRK's child before ``exec``: :func:`_die_with_parent`, and a higher scheduling priority where the
+    system allows it (nice -5; root in CI). A real dVRK's controller runs on a machine of its own at a real-time
+    priority; here the virtual arm shares two cores with the test workers, and without it its 100 Hz ``measured_cp``
+    fell to 85 Hz in a full run (the rate tests failed on load, not on the arm)."""
+    _die_with_parent()
+    with contextlib.suppress(OSError):  # not permitted: the arm runs at the default priority
+        os.nice(-5)
+
+
 def ros_installed() -> bool:
     """Whether rospy is where cosurgeon looks for it and roscore is on PATH (checked without importing rospy, so that
     collecting these tests leaves ``sys.path`` alone)."""
@@ -216,7 +226,7 @@ def start_server(env: dict[str, str], *args: str, mtm: bool = True, wait: float 
     log = Path(env.get("ROS_HOME", "/tmp")) / f"serve-sim-{ns}.log"
     with open(log, "wb") as out:
         proc = subprocess.Popen(cmd, env=env, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
-                                preexec_fn=_die_with_parent)  # fmt: skip
+                                preexec_fn=_start_as_the_arm)  # fmt: skip
     server = Server(arm, mtm_arm, pedals, proc, log)
     end = time.monotonic() + wait
     import xmlrpc.client

@@ -218,8 +218,10 @@ def test_the_shipped_calibrations_load(protocol: str) -> None:
     assert c.simulations["used"] >= 8 and c.check
     for k in KNOBS:
         assert all(k.low * 0.999 <= v <= k.high * 1.001 for v in c.samples[k.name])
-    # Each file holds the command that made it, and that command wrote this very file.
-    assert f"--out src/cosurgeon/study/calibrations/{cal.DEFAULT_CALIBRATIONS[protocol]}" in c.command
+    # Each file holds the command that made it, and that command wrote a file of this name (in the package, or
+    # elsewhere and copied in with its simulations, as r5's simulation-block-total.json was: registered/REVISIONS.md).
+    words = c.command.split()
+    assert Path(words[words.index("--out") + 1]).name == cal.DEFAULT_CALIBRATIONS[protocol]
     if protocol == "simulation":
         assert c.config["reading"] == "block-total" and c.config["rounds"] == 2
 
@@ -229,8 +231,8 @@ def test_every_shipped_calibration_loads_and_names_its_own_file() -> None:
     assert {f.name for f in files} >= set(cal.DEFAULT_CALIBRATIONS.values()) | {"simulation.json"}
     for f in files:
         c = load_calibration(f)
-        assert f"calibrations/{f.name}" in c.command
         words = c.command.split()
+        assert Path(words[words.index("--out") + 1]).name == f.name
         sims = Path(words[words.index("--cache") + 1]).name if "--cache" in words else f"{f.name}.sims.jsonl"
         assert (f.parent / sims).is_file()  # its simulations ship with it
 
